@@ -1,0 +1,137 @@
+//! Sparse Cholesky `H = L Lᵀ` of the normal equations, with the symbolic analysis done once.
+//!
+//! The fill-reducing ordering is computed on the *block* graph (approximate minimum degree,
+//! faer's AMD, on `B` blocks instead of `n` scalars, as Ceres does) and expanded to a scalar
+//! permutation that keeps each block's scalars together. faer's symbolic factorization then
+//! picks a simplicial or supernodal numeric factorization from the flop count. Every
+//! iteration only refills the values: the pattern, the permutation, the symbolic structure,
+//! the factor's value buffer and the scratch memory are allocated here, once.
+
+use super::structure::BlockStructure;
+use crate::error::EngineError;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::perm::PermRef;
+use faer::sparse::linalg::amd;
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering,
+};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, MatMut, Par, Side};
+
+/// A reusable sparse Cholesky factorization of matrices with one fixed pattern.
+pub struct SparseCholesky {
+    symbolic: SymbolicCholesky<usize>,
+    l_values: Vec<f64>,
+    factor_mem: MemBuffer,
+    solve_mem: MemBuffer,
+    par: Par,
+    factorized: bool,
+    /// `true` if faer chose the supernodal factorization.
+    pub supernodal: bool,
+}
+
+impl SparseCholesky {
+    /// Symbolic analysis of the pattern of `structure`, for `threads` threads (1 = sequential).
+    pub fn new(structure: &BlockStructure, threads: usize) -> Result<Self, EngineError> {
+        let n = structure.n;
+        let (perm, perm_inv) = block_amd_permutation(structure)?;
+        let pattern = SymbolicSparseColMatRef::new_checked(n, n, &structure.col_ptr, None, &structure.row_idx);
+        let perm_ref = PermRef::new_checked(&perm, &perm_inv, n);
+        let symbolic = factorize_symbolic_cholesky(
+            pattern,
+            Side::Upper,
+            SymmetricOrdering::Custom(perm_ref),
+            CholeskySymbolicParams::default(),
+        )
+        .map_err(|e| EngineError::Linear(format!("symbolic Cholesky: {e:?}")))?;
+        let par = if threads <= 1 { Par::Seq } else { Par::rayon(threads) };
+        let factor_mem = MemBuffer::try_new(symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()))
+            .map_err(|_| EngineError::Linear("out of memory for the factorization workspace".into()))?;
+        let solve_mem = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, par))
+            .map_err(|_| EngineError::Linear("out of memory for the solve workspace".into()))?;
+        let supernodal = matches!(symbolic.raw(), faer::sparse::linalg::cholesky::SymbolicCholeskyRaw::Supernodal(_));
+        let l_values = vec![0.0; symbolic.len_val()];
+        Ok(Self { symbolic, l_values, factor_mem, solve_mem, par, factorized: false, supernodal })
+    }
+
+    /// Number of non-zeros of the factor `L`.
+    pub fn factor_nnz(&self) -> usize {
+        self.l_values.len()
+    }
+
+    /// Numeric factorization of the matrix with the structure's pattern and these values.
+    /// Returns `Err(column)` (the scalar column in the *original* order where the factorization
+    /// met a non-positive pivot) if the matrix is not numerically positive definite.
+    pub fn factorize(&mut self, structure: &BlockStructure, values: &[f64]) -> Result<(), usize> {
+        let n = structure.n;
+        let a = SparseColMatRef::new(
+            SymbolicSparseColMatRef::new_checked(n, n, &structure.col_ptr, None, &structure.row_idx),
+            values,
+        );
+        self.factorized = false;
+        let res = self.symbolic.factorize_numeric_llt(
+            &mut self.l_values,
+            a,
+            Side::Upper,
+            LltRegularization::default(),
+            self.par,
+            MemStack::new(&mut self.factor_mem),
+            Default::default(),
+        );
+        match res {
+            Ok(_) => {
+                self.factorized = true;
+                Ok(())
+            }
+            Err(faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index }) => {
+                // faer reports the pivot in the permuted order.
+                Err(self.symbolic.perm().map(|p| p.arrays().0[index.min(n - 1)]).unwrap_or(index))
+            }
+        }
+    }
+
+    /// Solves `H x = rhs` in place with the last successful factorization.
+    pub fn solve_in_place(&mut self, rhs: &mut [f64]) {
+        assert!(self.factorized, "solve before a successful factorization");
+        let n = rhs.len();
+        let llt = LltRef::new(&self.symbolic, &self.l_values);
+        let mat = MatMut::from_column_major_slice_mut(rhs, n, 1);
+        llt.solve_in_place_with_conj(Conj::No, mat, self.par, MemStack::new(&mut self.solve_mem));
+    }
+
+    /// Solves for several right-hand sides stored column-major in `rhs` (`n × k`).
+    pub fn solve_many_in_place(&mut self, rhs: &mut [f64], k: usize) {
+        assert!(self.factorized, "solve before a successful factorization");
+        let n = rhs.len() / k.max(1);
+        let llt = LltRef::new(&self.symbolic, &self.l_values);
+        let mut mem = MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(k, self.par));
+        let mat = MatMut::from_column_major_slice_mut(rhs, n, k);
+        llt.solve_in_place_with_conj(Conj::No, mat, self.par, MemStack::new(&mut mem));
+    }
+}
+
+/// AMD on the block graph, expanded to scalars (each block's scalars stay contiguous and in
+/// order).
+fn block_amd_permutation(s: &BlockStructure) -> Result<(Vec<usize>, Vec<usize>), EngineError> {
+    let nb = s.block_dims.len();
+    let mut bperm = vec![0usize; nb];
+    let mut bperm_inv = vec![0usize; nb];
+    if nb > 0 {
+        let pattern = SymbolicSparseColMatRef::new_checked(nb, nb, &s.block_col_ptr, None, &s.block_rows);
+        let mut mem = MemBuffer::try_new(amd::order_scratch::<usize>(nb, s.block_rows.len()))
+            .map_err(|_| EngineError::Linear("out of memory for the ordering".into()))?;
+        amd::order(&mut bperm, &mut bperm_inv, pattern, amd::Control::default(), MemStack::new(&mut mem))
+            .map_err(|e| EngineError::Linear(format!("AMD ordering: {e:?}")))?;
+    }
+    let mut perm = Vec::with_capacity(s.n);
+    for &b in &bperm {
+        let o = s.block_offsets[b];
+        perm.extend(o..o + s.block_dims[b]);
+    }
+    let mut perm_inv = vec![0usize; s.n];
+    for (new, &old) in perm.iter().enumerate() {
+        perm_inv[old] = new;
+    }
+    Ok((perm, perm_inv))
+}

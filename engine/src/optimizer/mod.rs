@@ -1,0 +1,538 @@
+//! Minimizers of `F(x) = 0.5 Σ_f ρ_f(‖W_f r_f(x)‖²)`: Levenberg-Marquardt, Gauss-Newton and
+//! Powell's dogleg, on one shared linearization machinery.
+//!
+//! Every iteration linearizes all factors at `x` (in parallel; each factor writes its own
+//! buffers, which are then added into `H = Σ J̃ᵀ J̃` and `g = Σ J̃ᵀ r̃` in factor order, so the
+//! result is bit-identical for any thread count), then the chosen method computes a step `δ`
+//! from `H`, `g`, tries `x ⊕ δ` and accepts or rejects it. Variables held fixed have no columns.
+//! `J̃, r̃` are the whitened and robust-corrected Jacobian and residual
+//! (see [`crate::robust`]).
+//!
+//! Stopping criteria (each named in [`Termination`]):
+//! * relative cost decrease of an accepted step `(F_k − F_{k+1}) / F_k < function_tolerance`,
+//! * gradient `‖g‖_∞ < gradient_tolerance`,
+//! * step `‖δ‖ ≤ step_tolerance · (‖δ‖-scale of x)` (here `‖δ‖₂ ≤ step_tolerance · (1 + ‖x‖)`,
+//!   with `‖x‖` the norm of the Euclidean parts, as Ceres's parameter tolerance),
+//! * the cost reaching `absolute_cost_tolerance`,
+//! * iteration limit, or the damping / trust region reaching its limit.
+
+mod dogleg;
+mod gauss_newton;
+mod levenberg_marquardt;
+mod linearization;
+
+use crate::error::EngineError;
+use crate::graph::FactorGraph;
+use crate::key::Key;
+use crate::linear::cholesky::SparseCholesky;
+use crate::linear::structure::BlockStructure;
+use crate::values::Values;
+use crate::variable::Variable;
+use linearization::Linearization;
+use serde::{Deserialize, Serialize};
+use std::collections::{HashMap, HashSet};
+use std::time::Instant;
+
+/// Which minimizer to run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SolverKind {
+    /// Levenberg-Marquardt with Nielsen's damping update (default).
+    #[default]
+    LevenbergMarquardt,
+    /// Undamped Gauss-Newton; stops (without accepting) at the first step that raises the cost.
+    GaussNewton,
+    /// Powell's dogleg trust region.
+    Dogleg,
+}
+
+impl std::str::FromStr for SolverKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "lm" | "levenberg-marquardt" | "levenberg_marquardt" => Ok(SolverKind::LevenbergMarquardt),
+            "gn" | "gauss-newton" | "gauss_newton" => Ok(SolverKind::GaussNewton),
+            "dogleg" | "dl" => Ok(SolverKind::Dogleg),
+            other => Err(format!("unknown solver '{other}': expected lm, gn or dogleg")),
+        }
+    }
+}
+
+/// Options of a solve.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SolverOptions {
+    /// The minimizer.
+    pub solver: SolverKind,
+    /// Maximum number of iterations (accepted or final steps).
+    pub max_iterations: usize,
+    /// Stop when an accepted step lowers the cost by less than this fraction.
+    pub function_tolerance: f64,
+    /// Stop when `‖g‖_∞` falls below this.
+    pub gradient_tolerance: f64,
+    /// Stop when `‖δ‖ ≤ step_tolerance (1 + ‖x‖)`.
+    pub step_tolerance: f64,
+    /// Stop when the cost falls below this.
+    pub absolute_cost_tolerance: f64,
+    /// LM: initial damping `μ` (relative to `diag(H)`).
+    pub initial_damping: f64,
+    /// LM: give up when `μ` exceeds this.
+    pub max_damping: f64,
+    /// LM: lower clamp of `diag(H)` used for damping.
+    pub min_diagonal: f64,
+    /// Dogleg: initial trust-region radius.
+    pub initial_trust_radius: f64,
+    /// Threads for linearization and factorization (1 = sequential; 0 = all cores).
+    pub threads: usize,
+    /// Keep a per-iteration log in the summary.
+    pub record_iterations: bool,
+}
+
+impl Default for SolverOptions {
+    fn default() -> Self {
+        Self {
+            solver: SolverKind::LevenbergMarquardt,
+            max_iterations: 100,
+            function_tolerance: 1e-6,
+            gradient_tolerance: 1e-10,
+            step_tolerance: 1e-10,
+            absolute_cost_tolerance: 0.0,
+            initial_damping: 1e-5,
+            max_damping: 1e32,
+            min_diagonal: 1e-6,
+            initial_trust_radius: 1.0,
+            threads: 1,
+            record_iterations: false,
+        }
+    }
+}
+
+/// Why a solve stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Termination {
+    /// The relative cost decrease fell below `function_tolerance`.
+    FunctionTolerance,
+    /// The gradient fell below `gradient_tolerance`.
+    GradientTolerance,
+    /// The step fell below `step_tolerance`.
+    StepTolerance,
+    /// The cost fell below `absolute_cost_tolerance`.
+    CostTolerance,
+    /// `max_iterations` reached.
+    MaxIterations,
+    /// LM damping exceeded `max_damping` / dogleg radius collapsed: no step lowers the cost.
+    DampingLimit,
+    /// Gauss-Newton: the undamped step raised the cost (it was not taken).
+    CostIncreased,
+    /// Gauss-Newton: the normal equations were singular.
+    SingularSystem,
+    /// The run was interrupted by the caller.
+    Interrupted,
+}
+
+impl Termination {
+    /// `true` for the criteria that mean "converged".
+    pub fn converged(self) -> bool {
+        matches!(
+            self,
+            Termination::FunctionTolerance
+                | Termination::GradientTolerance
+                | Termination::StepTolerance
+                | Termination::CostTolerance
+        )
+    }
+}
+
+/// One iteration of the log.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct IterationRecord {
+    /// Iteration number (1-based).
+    pub iteration: usize,
+    /// Cost after the iteration.
+    pub cost: f64,
+    /// LM damping or dogleg radius used for the accepted step.
+    pub damping: f64,
+    /// Norm of the accepted step.
+    pub step_norm: f64,
+    /// Linear solves tried in this iteration (rejected steps + 1).
+    pub tries: usize,
+}
+
+/// What a solve did.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Summary {
+    /// The minimizer.
+    pub solver: SolverKind,
+    /// Cost at the initial values.
+    pub initial_cost: f64,
+    /// Cost at the returned values.
+    pub final_cost: f64,
+    /// Iterations (outer iterations; each accepted step is one).
+    pub iterations: usize,
+    /// Linear systems solved (accepted + rejected steps).
+    pub linear_solves: usize,
+    /// Why it stopped.
+    pub termination: Termination,
+    /// `termination.converged()`.
+    pub converged: bool,
+    /// Number of variables (free + fixed).
+    pub variables: usize,
+    /// Number of fixed variables.
+    pub fixed_variables: usize,
+    /// Number of factors.
+    pub factors: usize,
+    /// Scalar dimension of the normal equations.
+    pub dimension: usize,
+    /// Non-zeros of the upper triangle of `H`.
+    pub hessian_nnz: usize,
+    /// Non-zeros of the Cholesky factor.
+    pub factor_nnz: usize,
+    /// `true` if the supernodal factorization was chosen.
+    pub supernodal: bool,
+    /// Threads used.
+    pub threads: usize,
+    /// Seconds spent building the structure and the symbolic factorization.
+    pub setup_seconds: f64,
+    /// Seconds spent linearizing and assembling.
+    pub linearize_seconds: f64,
+    /// Seconds spent evaluating costs of trial points.
+    pub evaluate_seconds: f64,
+    /// Seconds spent in numeric factorizations.
+    pub factorize_seconds: f64,
+    /// Seconds spent in triangular solves.
+    pub solve_seconds: f64,
+    /// Wall-clock seconds of the whole solve (setup included).
+    pub total_seconds: f64,
+    /// Per-iteration log (if requested).
+    pub log: Vec<IterationRecord>,
+}
+
+/// A prepared problem: structure, symbolic factorization and buffers, built once.
+pub struct Optimizer<'g> {
+    graph: &'g FactorGraph,
+    options: SolverOptions,
+    pub(crate) keys: Vec<Key>,
+    vars: Vec<Box<dyn Variable>>,
+    candidate: Vec<Box<dyn Variable>>,
+    /// Block of each variable, `None` if fixed.
+    pub(crate) var_block: Vec<Option<u32>>,
+    fixed_count: usize,
+    lin: Linearization,
+    pub(crate) structure: BlockStructure,
+    pub(crate) cholesky: SparseCholesky,
+    pool: rayon::ThreadPool,
+    threads: usize,
+    summary: Summary,
+    started: Instant,
+    interrupt: Option<&'g (dyn Fn() -> bool + Sync)>,
+}
+
+impl<'g> Optimizer<'g> {
+    /// Prepares a problem: the initial values of every variable the factors use, and the keys
+    /// held fixed (gauge). Checks that every key has a value of a suitable dimension.
+    pub fn new(graph: &'g FactorGraph, initial: &Values, fixed: &[Key], options: SolverOptions) -> Result<Self, EngineError> {
+        let started = Instant::now();
+        let fixed_set: HashSet<Key> = fixed.iter().copied().collect();
+        for k in &fixed_set {
+            if !initial.contains(*k) {
+                return Err(EngineError::UnknownFixedKey(*k));
+            }
+        }
+        // Variables in the order of `initial`, restricted to the ones the factors use.
+        let used: HashSet<Key> = graph.factors().iter().flat_map(|f| f.keys().iter().copied()).collect();
+        let mut keys = Vec::new();
+        let mut vars: Vec<Box<dyn Variable>> = Vec::new();
+        let mut index: HashMap<Key, usize> = HashMap::new();
+        for (k, v) in initial.iter() {
+            if used.contains(&k) {
+                index.insert(k, keys.len());
+                keys.push(k);
+                vars.push(v.clone_box());
+            }
+        }
+        let mut var_block = Vec::with_capacity(keys.len());
+        let mut block_dims = Vec::new();
+        for (k, v) in keys.iter().zip(&vars) {
+            if fixed_set.contains(k) {
+                var_block.push(None);
+            } else {
+                var_block.push(Some(block_dims.len() as u32));
+                block_dims.push(v.dim());
+            }
+        }
+        let mut factor_vars = Vec::with_capacity(graph.len());
+        let mut factor_blocks = Vec::with_capacity(graph.len());
+        let mut factor_dims = Vec::with_capacity(graph.len());
+        for (fi, f) in graph.factors().iter().enumerate() {
+            let mut idx = Vec::with_capacity(f.keys().len());
+            for (pos, k) in f.keys().iter().enumerate() {
+                let Some(&i) = index.get(k) else {
+                    return Err(EngineError::MissingVariable { factor: fi, type_name: f.type_name().to_string(), key: *k });
+                };
+                if f.keys()[..pos].contains(k) {
+                    return Err(EngineError::BadFactor { factor: fi, message: format!("variable {k} appears twice in the factor") });
+                }
+                idx.push(i);
+            }
+            if f.noise_model().dim() != f.residual_dim() {
+                return Err(EngineError::BadFactor {
+                    factor: fi,
+                    message: format!(
+                        "{}: noise model has dimension {}, residual {}",
+                        f.type_name(),
+                        f.noise_model().dim(),
+                        f.residual_dim()
+                    ),
+                });
+            }
+            factor_blocks.push(idx.iter().map(|&i| var_block[i]).collect::<Vec<_>>());
+            factor_dims.push(idx.iter().map(|&i| vars[i].dim()).collect::<Vec<_>>());
+            factor_vars.push(idx);
+        }
+        let (structure, slots) = BlockStructure::new(block_dims, &factor_blocks, &factor_dims);
+        let threads = if options.threads == 0 { rayon::current_num_threads() } else { options.threads };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| EngineError::Linear(format!("thread pool: {e}")))?;
+        let cholesky = SparseCholesky::new(&structure, threads)?;
+        let lin = Linearization::new(graph, factor_vars, slots, &structure);
+        let fixed_count = var_block.iter().filter(|b| b.is_none()).count();
+        let summary = Summary {
+            solver: options.solver,
+            initial_cost: f64::NAN,
+            final_cost: f64::NAN,
+            iterations: 0,
+            linear_solves: 0,
+            termination: Termination::MaxIterations,
+            converged: false,
+            variables: keys.len(),
+            fixed_variables: fixed_count,
+            factors: graph.len(),
+            dimension: structure.n,
+            hessian_nnz: structure.nnz(),
+            factor_nnz: cholesky.factor_nnz(),
+            supernodal: cholesky.supernodal,
+            threads,
+            setup_seconds: started.elapsed().as_secs_f64(),
+            linearize_seconds: 0.0,
+            evaluate_seconds: 0.0,
+            factorize_seconds: 0.0,
+            solve_seconds: 0.0,
+            total_seconds: 0.0,
+            log: Vec::new(),
+        };
+        let candidate = vars.clone();
+        Ok(Self {
+            graph,
+            options,
+            keys,
+            vars,
+            candidate,
+            var_block,
+            fixed_count,
+            lin,
+            structure,
+            cholesky,
+            pool,
+            threads,
+            summary,
+            started,
+            interrupt: None,
+        })
+    }
+
+    /// A callback polled once per iteration; when it returns `true` the solve stops with
+    /// [`Termination::Interrupted`] at the last accepted point.
+    pub fn set_interrupt(&mut self, f: &'g (dyn Fn() -> bool + Sync)) {
+        self.interrupt = Some(f);
+    }
+
+    /// Runs the configured minimizer from the current values.
+    pub fn run(&mut self) -> Result<&Summary, EngineError> {
+        let cost = self.cost_at_current()?;
+        self.summary.initial_cost = cost;
+        let (termination, final_cost) = match self.options.solver {
+            SolverKind::LevenbergMarquardt => levenberg_marquardt::run(self, cost)?,
+            SolverKind::GaussNewton => gauss_newton::run(self, cost)?,
+            SolverKind::Dogleg => dogleg::run(self, cost)?,
+        };
+        self.summary.termination = termination;
+        self.summary.converged = termination.converged();
+        self.summary.final_cost = final_cost;
+        self.summary.total_seconds = self.started.elapsed().as_secs_f64();
+        Ok(&self.summary)
+    }
+
+    /// The summary of the last run.
+    pub fn summary(&self) -> &Summary {
+        &self.summary
+    }
+
+    /// The current values (the optimum after [`Optimizer::run`]), in the order of the
+    /// initial values, restricted to the variables the factors use.
+    pub fn values(&self) -> Values {
+        let mut v = Values::new();
+        for (k, x) in self.keys.iter().zip(&self.vars) {
+            v.insert_or_assign_boxed(*k, x.clone_box());
+        }
+        v
+    }
+
+    /// Writes the current values into `values` (replacing the entries of the optimized keys).
+    pub fn update_values(&self, values: &mut Values) {
+        for (k, x) in self.keys.iter().zip(&self.vars) {
+            match values.get_mut_boxed(*k) {
+                Some(slot) => {
+                    if !slot.assign(x.as_ref()) {
+                        *slot = x.clone_box();
+                    }
+                }
+                None => values.insert_or_assign_boxed(*k, x.clone_box()),
+            }
+        }
+    }
+
+    /// The cost `0.5 Σ ρ(‖W r‖²)` at the current values.
+    pub fn cost_at_current(&mut self) -> Result<f64, EngineError> {
+        let (graph, vars) = (self.graph, &self.vars);
+        let costs = self.pool.install(|| self.lin.costs(graph, vars));
+        let mut total = 0.0;
+        for (fi, c) in costs.iter().enumerate() {
+            if !c.is_finite() {
+                return Err(EngineError::NonFiniteInitialCost { factor: fi, type_name: graph.factors()[fi].type_name().to_string() });
+            }
+            total += c;
+        }
+        Ok(total)
+    }
+
+    // ---- shared steps used by the minimizers ----
+
+    /// Linearizes at the current values and assembles `H`, `g`. Returns the cost.
+    pub(crate) fn linearize(&mut self) -> f64 {
+        let t = Instant::now();
+        let (graph, vars, structure) = (self.graph, &self.vars, &self.structure);
+        let lin = &mut self.lin;
+        self.pool.install(|| lin.linearize(graph, vars));
+        let cost = self.lin.assemble(structure);
+        self.summary.linearize_seconds += t.elapsed().as_secs_f64();
+        cost
+    }
+
+    /// Cost at `x ⊕ δ` (into the candidate buffer); `+∞` if not finite or undefined.
+    fn cost_at_step(&mut self, delta: &[f64]) -> f64 {
+        let t = Instant::now();
+        for (i, (c, x)) in self.candidate.iter_mut().zip(&self.vars).enumerate() {
+            c.assign(x.as_ref());
+            if let Some(b) = self.var_block[i] {
+                let o = self.structure.block_offsets[b as usize];
+                let d = self.structure.block_dims[b as usize];
+                c.retract(&delta[o..o + d]);
+            }
+        }
+        let (graph, cand) = (self.graph, &self.candidate);
+        let costs = self.pool.install(|| self.lin.costs(graph, cand));
+        let mut total = 0.0;
+        for c in costs {
+            total += c;
+        }
+        self.summary.evaluate_seconds += t.elapsed().as_secs_f64();
+        if total.is_finite() {
+            total
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// Makes the last candidate the current point.
+    fn accept_candidate(&mut self) {
+        std::mem::swap(&mut self.vars, &mut self.candidate);
+    }
+
+    /// Factorizes `H + μ diag(D)` (μ = 0: `H`), with `D = clamp(diag H, min_diagonal, 1e32)`.
+    pub(crate) fn factorize_damped(&mut self, mu: f64) -> Result<(), usize> {
+        let t = Instant::now();
+        let min_diag = self.options.min_diagonal;
+        self.lin.apply_damping(&self.structure, mu, min_diag);
+        let r = self.cholesky.factorize(&self.structure, &self.lin.hessian);
+        self.summary.factorize_seconds += t.elapsed().as_secs_f64();
+        self.summary.linear_solves += 1;
+        r
+    }
+
+    /// `δ = −(H + μD)⁻¹ g` with the last factorization, into `out`.
+    fn solve_step(&mut self, out: &mut [f64]) {
+        let t = Instant::now();
+        for (o, g) in out.iter_mut().zip(&self.lin.gradient) {
+            *o = -g;
+        }
+        self.cholesky.solve_in_place(out);
+        self.summary.solve_seconds += t.elapsed().as_secs_f64();
+    }
+
+    /// `‖x‖₂` over the Euclidean parts of the free variables (for the step tolerance).
+    fn parameter_norm(&self) -> f64 {
+        let mut s = 0.0;
+        for (i, x) in self.vars.iter().enumerate() {
+            if self.var_block[i].is_some() {
+                if let Some(v) = crate::variable::downcast::<crate::variable::VectorVariable>(x.as_ref()) {
+                    s += v.0.norm_squared();
+                } else if let Some(p) = crate::variable::downcast::<crate::lie::SE3>(x.as_ref()) {
+                    s += p.translation.norm_squared();
+                } else if let Some(p) = crate::variable::downcast::<crate::lie::SE2>(x.as_ref()) {
+                    s += p.translation.norm_squared();
+                }
+            }
+        }
+        s.sqrt()
+    }
+
+    fn interrupted(&self) -> bool {
+        self.interrupt.is_some_and(|f| f())
+    }
+
+    fn record(&mut self, cost: f64, damping: f64, step_norm: f64, tries: usize) {
+        self.summary.iterations += 1;
+        if self.options.record_iterations {
+            self.summary.log.push(IterationRecord { iteration: self.summary.iterations, cost, damping, step_norm, tries });
+        }
+    }
+
+    /// Keys of the variables whose blocks contain the given scalar columns.
+    pub(crate) fn keys_of_columns(&self, columns: &[usize]) -> Vec<Key> {
+        let mut out = Vec::new();
+        for &c in columns {
+            let b = self.structure.block_offsets.partition_point(|&o| o <= c).saturating_sub(1);
+            if let Some(i) = self.var_block.iter().position(|x| *x == Some(b as u32)) {
+                if !out.contains(&self.keys[i]) {
+                    out.push(self.keys[i]);
+                }
+            }
+        }
+        out
+    }
+
+    /// Number of fixed variables.
+    pub fn fixed_count(&self) -> usize {
+        self.fixed_count
+    }
+
+    /// Threads in use.
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
+}

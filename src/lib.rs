@@ -1,0 +1,13 @@
+//! # rigcal
+//!
+//! Calibrates multi-sensor rigs (LiDAR, camera, IMU) on one factor-graph engine. This root
+//! package is the facade: it re-exports the layers ([`engine`], [`factors`], [`sensors`]) and
+//! holds the command-line front end's building blocks. The layers depend only downwards:
+//! `rigcal → rigcal-sensors → rigcal-factors → rigcal-engine`.
+
+pub mod output;
+pub mod solve;
+
+pub use rigcal_engine as engine;
+pub use rigcal_factors as factors;
+pub use rigcal_sensors as sensors;
