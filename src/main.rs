@@ -37,6 +37,9 @@ enum Command {
         /// Print one JSON object instead of the human summary.
         #[arg(long)]
         json: bool,
+        /// Print the per-iteration log (cost, damping, step norm).
+        #[arg(long)]
+        verbose: bool,
         /// Write the optimized graph to this g2o file (atomically).
         #[arg(long)]
         output: Option<PathBuf>,
@@ -61,14 +64,33 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Solve { file, solver, max_iterations, threads, function_tolerance, json, output, project_information } => {
-            let options = SolverOptions { solver, max_iterations, threads, function_tolerance, ..SolverOptions::default() };
+        Command::Solve {
+            file,
+            solver,
+            max_iterations,
+            threads,
+            function_tolerance,
+            json,
+            verbose,
+            output,
+            project_information,
+        } => {
+            let options = SolverOptions {
+                solver,
+                max_iterations,
+                threads,
+                function_tolerance,
+                record_iterations: verbose,
+                ..SolverOptions::default()
+            };
             let policy = if project_information { NonPositiveDefinite::Project } else { NonPositiveDefinite::Error };
             let outcome = solve_file(&file, policy, options)?;
             let s = &outcome.summary;
             if let Some(out) = &output {
-                let text = g2o::to_string(&outcome.graph.graph, &outcome.values, &outcome.fixed).map_err(anyhow::Error::msg)?;
-                rigcal::output::write_atomic(out, text.as_bytes()).with_context(|| format!("writing {}", out.display()))?;
+                let text = g2o::to_string(&outcome.graph.graph, &outcome.values, &outcome.fixed)
+                    .map_err(anyhow::Error::msg)?;
+                rigcal::output::write_atomic(out, text.as_bytes())
+                    .with_context(|| format!("writing {}", out.display()))?;
             }
             if json {
                 let report = SolveReport {
@@ -86,12 +108,39 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 };
                 println!("{}", serde_json::to_string(&report)?);
             } else {
-                println!("{}: {} variables ({} fixed), {} factors", file.display(), s.variables, s.fixed_variables, s.factors);
-                if outcome.graph.projected_edges > 0 {
-                    println!("warning: {} information matrices were not positive definite and were projected", outcome.graph.projected_edges);
+                println!(
+                    "{}: {} variables ({} fixed), {} factors",
+                    file.display(),
+                    s.variables,
+                    s.fixed_variables,
+                    s.factors
+                );
+                for r in &s.log {
+                    println!(
+                        "  iter {:3}  cost {:.9e}  damping {:.2e}  |step| {:.3e}  tries {}",
+                        r.iteration, r.cost, r.damping, r.step_norm, r.tries
+                    );
                 }
-                println!("solver {:?}: cost {:.6e} -> {:.6e} (chi2 {:.6e}) in {} iterations, {} linear solves", s.solver, s.initial_cost, s.final_cost, 2.0 * s.final_cost, s.iterations, s.linear_solves);
-                println!("termination: {:?} ({})", s.termination, if s.converged { "converged" } else { "NOT converged" });
+                if outcome.graph.projected_edges > 0 {
+                    println!(
+                        "warning: {} information matrices were not positive definite and were projected",
+                        outcome.graph.projected_edges
+                    );
+                }
+                println!(
+                    "solver {:?}: cost {:.6e} -> {:.6e} (chi2 {:.6e}) in {} iterations, {} linear solves",
+                    s.solver,
+                    s.initial_cost,
+                    s.final_cost,
+                    2.0 * s.final_cost,
+                    s.iterations,
+                    s.linear_solves
+                );
+                println!(
+                    "termination: {:?} ({})",
+                    s.termination,
+                    if s.converged { "converged" } else { "NOT converged" }
+                );
                 println!(
                     "time: {:.3} s total = setup {:.3} + linearize {:.3} + evaluate {:.3} + factorize {:.3} + solve {:.3} (threads {}, {} factorization, nnz(L) = {})",
                     s.total_seconds,

@@ -57,7 +57,11 @@ pub struct SolveReport<'a> {
 }
 
 /// Reads `path`, fixes the `FIX` vertices (or else the first vertex), and solves.
-pub fn solve_file(path: &Path, policy: NonPositiveDefinite, options: SolverOptions) -> Result<SolveOutcome, SolveError> {
+pub fn solve_file(
+    path: &Path,
+    policy: NonPositiveDefinite,
+    options: SolverOptions,
+) -> Result<SolveOutcome, SolveError> {
     let graph = g2o::read(path, policy)?;
     let fixed = if graph.fixed.is_empty() { graph.values.keys().take(1).collect() } else { graph.fixed.clone() };
     let mut opt = Optimizer::new(&graph.graph, &graph.values, &fixed, options)?;

@@ -117,10 +117,7 @@ impl NoiseModel {
     /// From an information matrix that may be indefinite: the nearest symmetric matrix with
     /// eigenvalues clipped to at least `eps · max(λ_max, 1e-300)`. Returns the model and whether
     /// the matrix had to be changed.
-    pub fn from_information_projected(
-        information: &DMatrix<f64>,
-        eps: f64,
-    ) -> Result<(Self, bool), NoiseError> {
+    pub fn from_information_projected(information: &DMatrix<f64>, eps: f64) -> Result<(Self, bool), NoiseError> {
         check_symmetric(information)?;
         let sym = symmetrize(information);
         if let Some(ch) = sym.clone().cholesky() {

@@ -53,7 +53,11 @@ where
 }
 
 /// The analytic Jacobian of a factor and its central-difference estimate at `vars`.
-pub fn jacobians(factor: &dyn Factor, vars: &[&dyn Variable], h: f64) -> Result<(DMatrix<f64>, DMatrix<f64>), FactorError> {
+pub fn jacobians(
+    factor: &dyn Factor,
+    vars: &[&dyn Variable],
+    h: f64,
+) -> Result<(DMatrix<f64>, DMatrix<f64>), FactorError> {
     let m = factor.residual_dim();
     let n: usize = vars.iter().map(|v| v.dim()).sum();
     let mut r = vec![0.0; m];

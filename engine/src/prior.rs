@@ -50,7 +50,12 @@ impl Factor for VariablePrior {
     fn noise_model(&self) -> &NoiseModel {
         &self.noise
     }
-    fn evaluate(&self, vars: &[&dyn Variable], residual: &mut [f64], jacobian: Option<DMatrixViewMut<'_, f64>>) -> Result<(), FactorError> {
+    fn evaluate(
+        &self,
+        vars: &[&dyn Variable],
+        residual: &mut [f64],
+        jacobian: Option<DMatrixViewMut<'_, f64>>,
+    ) -> Result<(), FactorError> {
         self.residual(vars[0], residual)?;
         if let Some(j) = jacobian {
             central_difference_jacobian(vars, residual.len(), 1e-6, j, |v, out| self.residual(v[0], out))?;

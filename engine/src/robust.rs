@@ -68,13 +68,14 @@ impl RobustKernel {
                 let a2 = a * a;
                 let sum = 1.0 + s / a2;
                 let inv = 1.0 / sum;
-                [a2 * sum.ln(), inv, -inv * inv / a2]
+                [a2 * (s / a2).ln_1p(), inv, -inv * inv / a2]
             }
             RobustKernel::Tukey(a) => {
                 let a2 = a * a;
                 if s <= a2 {
                     let v = 1.0 - s / a2;
-                    [a2 / 3.0 * (1.0 - v * v * v), v * v, -2.0 * v / a2]
+                    // a²/3 (1 − v³) = s/3 (1 + v + v²), without cancellation near s = 0.
+                    [s / 3.0 * (1.0 + v + v * v), v * v, -2.0 * v / a2]
                 } else {
                     [a2 / 3.0, 0.0, 0.0]
                 }

@@ -16,9 +16,7 @@
 //! the series switch at θ = 0.5, π - 1e-6, exactly π, pure translations,
 //! σ ≈ 0).
 
-use nalgebra::{
-    Matrix2, Matrix3, Matrix4, Matrix6, SMatrix, SVector, UnitQuaternion, Vector2, Vector3, Vector6,
-};
+use nalgebra::{Matrix2, Matrix3, Matrix4, Matrix6, SMatrix, SVector, UnitQuaternion, Vector2, Vector3, Vector6};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rigcal_engine::lie::{hat, vee, Sim3, SE2, SE3, SO3};
@@ -36,24 +34,8 @@ const H: f64 = 1e-6;
 
 /// Angles that exercise every branch: zero, tiny, around the series switch
 /// (θ² = 0.25), large, and near / at π.
-const SPECIAL_ANGLES: [f64; 16] = [
-    0.0,
-    1e-12,
-    1e-9,
-    1e-7,
-    1e-5,
-    2e-4,
-    1e-3,
-    1e-2,
-    0.1,
-    0.499_999_9,
-    0.5,
-    0.500_000_1,
-    1.0,
-    2.5,
-    PI - 1e-6,
-    PI,
-];
+const SPECIAL_ANGLES: [f64; 16] =
+    [0.0, 1e-12, 1e-9, 1e-7, 1e-5, 2e-4, 1e-3, 1e-2, 0.1, 0.499_999_9, 0.5, 0.500_000_1, 1.0, 2.5, PI - 1e-6, PI];
 
 // ---------------------------------------------------------------------------
 // Helpers
@@ -70,26 +52,16 @@ fn amax<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> f64 {
 
 /// Asserts `|a - b|_max <= tol (1 + |b|_max)`.
 #[track_caller]
-fn assert_close<const R: usize, const C: usize>(
-    a: &SMatrix<f64, R, C>,
-    b: &SMatrix<f64, R, C>,
-    tol: f64,
-    ctx: &str,
-) {
+fn assert_close<const R: usize, const C: usize>(a: &SMatrix<f64, R, C>, b: &SMatrix<f64, R, C>, tol: f64, ctx: &str) {
     let err = amax(&(a - b));
     let scale = 1.0 + amax(b);
-    assert!(
-        err <= tol * scale,
-        "{ctx}: error {err:e} > {tol:e} * {scale}\n left = {a}\n right = {b}"
-    );
+    assert!(err <= tol * scale, "{ctx}: error {err:e} > {tol:e} * {scale}\n left = {a}\n right = {b}");
 }
 
 /// Matrix exponential by scaling and squaring with a Taylor series.
 fn expm<const N: usize>(a: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
     // 1-norm.
-    let norm = (0..N)
-        .map(|j| a.column(j).iter().map(|x| x.abs()).sum::<f64>())
-        .fold(0.0, f64::max);
+    let norm = (0..N).map(|j| a.column(j).iter().map(|x| x.abs()).sum::<f64>()).fold(0.0, f64::max);
     let mut squarings = 0;
     let mut scale = 1.0;
     while norm * scale > 0.125 {
@@ -127,9 +99,7 @@ fn phi_series<const N: usize>(m: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
 }
 
 /// Central-difference Jacobian of `f` at 0.
-fn fd_jacobian<const N: usize>(
-    f: impl Fn(&SVector<f64, N>) -> SVector<f64, N>,
-) -> SMatrix<f64, N, N> {
+fn fd_jacobian<const N: usize>(f: impl Fn(&SVector<f64, N>) -> SVector<f64, N>) -> SMatrix<f64, N, N> {
     let mut j = SMatrix::<f64, N, N>::zeros();
     for i in 0..N {
         let mut e = SVector::<f64, N>::zeros();
@@ -142,11 +112,7 @@ fn fd_jacobian<const N: usize>(
 
 fn unit_vector(r: &mut StdRng) -> Vector3<f64> {
     loop {
-        let v = Vector3::new(
-            r.random_range(-1.0..1.0),
-            r.random_range(-1.0..1.0),
-            r.random_range(-1.0..1.0),
-        );
+        let v = Vector3::new(r.random_range(-1.0..1.0), r.random_range(-1.0..1.0), r.random_range(-1.0..1.0));
         let n = v.norm();
         if n > 0.1 && n < 1.0 {
             return v / n;
@@ -155,11 +121,7 @@ fn unit_vector(r: &mut StdRng) -> Vector3<f64> {
 }
 
 fn rand_vec3(r: &mut StdRng, scale: f64) -> Vector3<f64> {
-    Vector3::new(
-        r.random_range(-scale..scale),
-        r.random_range(-scale..scale),
-        r.random_range(-scale..scale),
-    )
+    Vector3::new(r.random_range(-scale..scale), r.random_range(-scale..scale), r.random_range(-scale..scale))
 }
 
 /// Rotation vectors: random angles in `[0, max_angle)` plus every special
@@ -201,10 +163,8 @@ fn sim3_tangent(w: &Vector3<f64>, v: &Vector3<f64>, sigma: f64) -> Vector7 {
 
 /// SE(3) tangents: random, special angles, pure translations.
 fn se3_tangents(r: &mut StdRng, n_random: usize, max_angle: f64) -> Vec<Vector6<f64>> {
-    let mut out: Vec<Vector6<f64>> = rotvecs(r, n_random, max_angle)
-        .iter()
-        .map(|w| se3_tangent(w, &rand_vec3(r, 3.0)))
-        .collect();
+    let mut out: Vec<Vector6<f64>> =
+        rotvecs(r, n_random, max_angle).iter().map(|w| se3_tangent(w, &rand_vec3(r, 3.0))).collect();
     for _ in 0..10 {
         out.push(se3_tangent(&Vector3::zeros(), &rand_vec3(r, 5.0)));
     }
@@ -215,9 +175,7 @@ fn se3_tangents(r: &mut StdRng, n_random: usize, max_angle: f64) -> Vec<Vector6<
 /// Sim(3) tangents: random, special angles with σ ≈ 0 and σ near the series
 /// switch, pure translations, pure scale.
 fn sim3_tangents(r: &mut StdRng, n_random: usize, max_angle: f64) -> Vec<Vector7> {
-    const SIGMAS: [f64; 11] = [
-        0.0, 1e-200, 1e-12, 1e-9, 1e-5, -1e-5, 0.3, -0.4999, 0.5, 0.5001, -1.2,
-    ];
+    const SIGMAS: [f64; 11] = [0.0, 1e-200, 1e-12, 1e-9, 1e-5, -1e-5, 0.3, -0.4999, 0.5, 0.5001, -1.2];
     let mut out = Vec::new();
     for w in rotvecs(r, n_random, max_angle) {
         let sigma = r.random_range(-1.5..1.5);
@@ -247,11 +205,7 @@ fn se2_tangents(r: &mut StdRng, n_random: usize, max_angle: f64) -> Vec<Vector3<
     }
     for &angle in &SPECIAL_ANGLES {
         for sign in [1.0, -1.0] {
-            out.push(Vector3::new(
-                sign * angle,
-                r.random_range(-3.0..3.0),
-                r.random_range(-3.0..3.0),
-            ));
+            out.push(Vector3::new(sign * angle, r.random_range(-3.0..3.0), r.random_range(-3.0..3.0)));
         }
     }
     out.push(Vector3::new(0.0, 2.0, -1.0));
@@ -268,10 +222,7 @@ fn random_sim3(r: &mut StdRng) -> Sim3 {
 }
 
 fn random_se2(r: &mut StdRng) -> SE2 {
-    SE2::new(
-        r.random_range(-PI..PI),
-        Vector2::new(r.random_range(-5.0..5.0), r.random_range(-5.0..5.0)),
-    )
+    SE2::new(r.random_range(-PI..PI), Vector2::new(r.random_range(-5.0..5.0), r.random_range(-5.0..5.0)))
 }
 
 /// Rotation by exactly π about `axis` as an exact matrix `2aaᵀ - I`.
@@ -341,10 +292,7 @@ fn so3_exp_is_unit_and_small_angles_are_first_order_exact() {
         assert_close(&q.matrix(), &expected, 1e-16, "tiny-angle exp");
         // Log recovers w to full relative precision.
         let l = q.log();
-        assert!(
-            (l - w).norm() <= 1e-15 * theta,
-            "tiny-angle log at {theta}: {l} vs {w}"
-        );
+        assert!((l - w).norm() <= 1e-15 * theta, "tiny-angle log at {theta}: {l} vs {w}");
     }
 }
 
@@ -410,12 +358,7 @@ fn so3_compose_inverse_act_match_matrices() {
         assert_close(&a.inverse().matrix(), &ma.transpose(), TOL, "inverse");
         assert_close(&a.act(&p), &(ma * p), TOL, "act");
         assert_close(&(a * p), &(ma * p), TOL, "mul vector");
-        assert_close(
-            &a.compose(&a.inverse()).matrix(),
-            &Matrix3::identity(),
-            TOL,
-            "a a⁻¹",
-        );
+        assert_close(&a.compose(&a.inverse()).matrix(), &Matrix3::identity(), TOL, "a a⁻¹");
         // Orthonormality of the matrix.
         assert_close(&(ma * ma.transpose()), &Matrix3::identity(), 1e-14, "RRᵀ");
         assert!((ma.determinant() - 1.0).abs() < 1e-14);
@@ -478,18 +421,8 @@ fn so3_jacobian_relations() {
     for w in rotvecs(&mut r, 200, 2.0 * PI) {
         let jr = SO3::right_jacobian(&w);
         assert_close(&SO3::left_jacobian(&-w), &jr, 1e-15, "Jr(w) = Jl(-w)");
-        assert_close(
-            &SO3::left_jacobian(&w),
-            &(SO3::exp(&w).matrix() * jr),
-            1e-13,
-            "Jl = R Jr",
-        );
-        assert_close(
-            &SO3::left_jacobian_inv(&-w),
-            &SO3::right_jacobian_inv(&w),
-            1e-15,
-            "Jr⁻¹(w) = Jl⁻¹(-w)",
-        );
+        assert_close(&SO3::left_jacobian(&w), &(SO3::exp(&w).matrix() * jr), 1e-13, "Jl = R Jr");
+        assert_close(&SO3::left_jacobian_inv(&-w), &SO3::right_jacobian_inv(&w), 1e-15, "Jr⁻¹(w) = Jl⁻¹(-w)");
     }
 }
 
@@ -528,12 +461,7 @@ fn so3_constructors() {
     }
     let q = SO3::from_quaternion_coeffs(2.0, 0.0, 0.0, 2.0).unwrap();
     assert!((q.quaternion().norm() - 1.0).abs() < 1e-15);
-    assert_close(
-        &q.log(),
-        &Vector3::new(0.0, 0.0, PI / 2.0),
-        1e-15,
-        "normalized quaternion",
-    );
+    assert_close(&q.log(), &Vector3::new(0.0, 0.0, PI / 2.0), 1e-15, "normalized quaternion");
     // Hamilton convention: a +90° rotation about z maps x to y.
     assert_close(&q.act(&Vector3::x()), &Vector3::y(), 1e-15, "Hamilton");
     let nq = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.3);
@@ -543,28 +471,17 @@ fn so3_constructors() {
     for _ in 0..100 {
         let rot = random_so3(&mut r);
         // Exact rotation matrices are reproduced.
-        assert_close(
-            &SO3::from_matrix(&rot.matrix()).matrix(),
-            &rot.matrix(),
-            1e-14,
-            "from_matrix(R)",
-        );
+        assert_close(&SO3::from_matrix(&rot.matrix()).matrix(), &rot.matrix(), 1e-14, "from_matrix(R)");
         // A perturbed matrix is projected to the nearest rotation.
         let noise = Matrix3::from_fn(|_, _| r.random_range(-1e-3..1e-3));
         let m = rot.matrix() + noise;
         let proj = SO3::from_matrix(&m).matrix();
-        assert_close(
-            &(proj * proj.transpose()),
-            &Matrix3::identity(),
-            1e-14,
-            "orth",
-        );
+        assert_close(&(proj * proj.transpose()), &Matrix3::identity(), 1e-14, "orth");
         assert!((proj.determinant() - 1.0).abs() < 1e-14);
         // Nearest: closer to m than small rotations of it.
         let d0 = (proj - m).norm();
         for _ in 0..10 {
-            let other =
-                (SO3::from_matrix(&proj).compose(&SO3::exp(&rand_vec3(&mut r, 1e-3)))).matrix();
+            let other = (SO3::from_matrix(&proj).compose(&SO3::exp(&rand_vec3(&mut r, 1e-3)))).matrix();
             assert!(d0 <= (other - m).norm() + 1e-15);
         }
         // A reflection is mapped to a proper rotation.
@@ -597,12 +514,7 @@ fn so3_serde_roundtrip() {
     let a = random_so3(&mut r);
     let json = serde_json::to_string(&a).unwrap();
     let b: SO3 = serde_json::from_str(&json).unwrap();
-    assert_close(
-        &b.quaternion().coords,
-        &a.quaternion().coords,
-        1e-15,
-        "serde",
-    );
+    assert_close(&b.quaternion().coords, &a.quaternion().coords, 1e-15, "serde");
 }
 
 // ---------------------------------------------------------------------------
@@ -675,18 +587,8 @@ fn se3_compose_inverse_act_between_match_matrices() {
         let ph = p.push(1.0);
         assert_close(&a.compose(&b).matrix(), &(ma * mb), TOL, "compose");
         assert_close(&(a * b).matrix(), &(ma * mb), TOL, "mul");
-        assert_close(
-            &a.inverse().matrix(),
-            &ma.try_inverse().unwrap(),
-            TOL,
-            "inverse",
-        );
-        assert_close(
-            &a.between(&b).matrix(),
-            &(ma.try_inverse().unwrap() * mb),
-            TOL,
-            "between",
-        );
+        assert_close(&a.inverse().matrix(), &ma.try_inverse().unwrap(), TOL, "inverse");
+        assert_close(&a.between(&b).matrix(), &(ma.try_inverse().unwrap() * mb), TOL, "between");
         assert_close(&a.act(&p).push(1.0), &(ma * ph), TOL, "act");
         assert_close(&(a * p).push(1.0), &(ma * ph), TOL, "mul vector");
         assert_close(&SE3::from_matrix(&ma).matrix(), &ma, 1e-14, "from_matrix");
@@ -703,25 +605,10 @@ fn se3_adjoint_identity() {
         let rhs = SE3::exp(&(x.adjoint() * xi));
         assert_close(&lhs.matrix(), &rhs.matrix(), TOL, "SE3 adjoint");
         let y = random_se3(&mut r);
-        assert_close(
-            &x.compose(&y).adjoint(),
-            &(x.adjoint() * y.adjoint()),
-            TOL,
-            "Ad homomorphism",
-        );
-        assert_close(
-            &x.inverse().adjoint(),
-            &x.adjoint().try_inverse().unwrap(),
-            TOL,
-            "Ad inverse",
-        );
+        assert_close(&x.compose(&y).adjoint(), &(x.adjoint() * y.adjoint()), TOL, "Ad homomorphism");
+        assert_close(&x.inverse().adjoint(), &x.adjoint().try_inverse().unwrap(), TOL, "Ad inverse");
         // ad is the derivative of Ad, and Ad_{Exp ξ} = exp(ad_ξ).
-        assert_close(
-            &SE3::exp(&xi).adjoint(),
-            &expm(&SE3::ad(&xi)),
-            1e-12,
-            "Ad(Exp) = exp(ad)",
-        );
+        assert_close(&SE3::exp(&xi).adjoint(), &expm(&SE3::ad(&xi)), 1e-12, "Ad(Exp) = exp(ad)");
     }
 }
 
@@ -768,12 +655,7 @@ fn se3_jacobian_relations() {
     for xi in se3_tangents(&mut r, 200, 2.0 * PI) {
         let jr = SE3::right_jacobian(&xi);
         assert_close(&SE3::left_jacobian(&-xi), &jr, 1e-15, "Jr(ξ) = Jl(-ξ)");
-        assert_close(
-            &SE3::left_jacobian(&xi),
-            &(SE3::exp(&xi).adjoint() * jr),
-            1e-12,
-            "Jl = Ad Jr",
-        );
+        assert_close(&SE3::left_jacobian(&xi), &(SE3::exp(&xi).adjoint() * jr), 1e-12, "Jl = Ad Jr");
     }
 }
 
@@ -783,10 +665,7 @@ fn se3_jacobians_match_series_across_branches() {
     let mut xis = se3_tangents(&mut r, 100, PI);
     for k in 0..=200 {
         let theta = 1e-10 * (PI / 1e-10_f64).powf(f64::from(k) / 200.0);
-        xis.push(se3_tangent(
-            &(unit_vector(&mut r) * theta),
-            &rand_vec3(&mut r, 3.0),
-        ));
+        xis.push(se3_tangent(&(unit_vector(&mut r) * theta), &rand_vec3(&mut r, 3.0)));
     }
     for xi in xis {
         let ad = SE3::ad(&xi);
@@ -817,12 +696,7 @@ fn se3_interpolate() {
             TOL,
             "linear translation",
         );
-        assert_close(
-            &m.rotation.matrix(),
-            &a.rotation.slerp(&b.rotation, alpha).matrix(),
-            TOL,
-            "slerp rotation",
-        );
+        assert_close(&m.rotation.matrix(), &a.rotation.slerp(&b.rotation, alpha).matrix(), TOL, "slerp rotation");
     }
 }
 
@@ -919,18 +793,8 @@ fn sim3_compose_inverse_act_match_matrices() {
         let ph = p.push(1.0);
         assert_close(&a.compose(&b).matrix(), &(ma * mb), TOL, "compose");
         assert_close(&(a * b).matrix(), &(ma * mb), TOL, "mul");
-        assert_close(
-            &a.inverse().matrix(),
-            &ma.try_inverse().unwrap(),
-            TOL,
-            "inverse",
-        );
-        assert_close(
-            &a.between(&b).matrix(),
-            &(ma.try_inverse().unwrap() * mb),
-            TOL,
-            "between",
-        );
+        assert_close(&a.inverse().matrix(), &ma.try_inverse().unwrap(), TOL, "inverse");
+        assert_close(&a.between(&b).matrix(), &(ma.try_inverse().unwrap() * mb), TOL, "between");
         assert_close(&a.act(&p).push(1.0), &(ma * ph), TOL, "act");
         assert_close(&(a * p).push(1.0), &(ma * ph), TOL, "mul vector");
     }
@@ -946,18 +810,8 @@ fn sim3_adjoint_identity() {
         let rhs = Sim3::exp(&(x.adjoint() * xi));
         assert_close(&lhs.matrix(), &rhs.matrix(), TOL, "Sim3 adjoint");
         let y = random_sim3(&mut r);
-        assert_close(
-            &x.compose(&y).adjoint(),
-            &(x.adjoint() * y.adjoint()),
-            TOL,
-            "Ad homomorphism",
-        );
-        assert_close(
-            &Sim3::exp(&xi).adjoint(),
-            &expm(&Sim3::ad(&xi)),
-            1e-12,
-            "Ad(Exp) = exp(ad)",
-        );
+        assert_close(&x.compose(&y).adjoint(), &(x.adjoint() * y.adjoint()), TOL, "Ad homomorphism");
+        assert_close(&Sim3::exp(&xi).adjoint(), &expm(&Sim3::ad(&xi)), 1e-12, "Ad(Exp) = exp(ad)");
     }
 }
 
@@ -1061,10 +915,7 @@ fn se2_angle_wrapping() {
     ];
     for (input, expected) in cases {
         let t = SE2::new(input, Vector2::zeros()).theta();
-        assert!(
-            (t - expected).abs() < 1e-14,
-            "wrap({input}) = {t}, expected {expected}"
-        );
+        assert!((t - expected).abs() < 1e-14, "wrap({input}) = {t}, expected {expected}");
         assert!(t > -PI && t <= PI);
     }
     let mut r = rng(60);
@@ -1073,10 +924,7 @@ fn se2_angle_wrapping() {
         let t = SE2::new(th, Vector2::zeros());
         assert!(t.theta() > -PI && t.theta() <= PI);
         assert!(
-            ((t.theta() - th) / (2.0 * PI))
-                .fract()
-                .abs()
-                .min(1.0 - ((t.theta() - th) / (2.0 * PI)).fract().abs())
+            ((t.theta() - th) / (2.0 * PI)).fract().abs().min(1.0 - ((t.theta() - th) / (2.0 * PI)).fract().abs())
                 < 1e-12
         );
     }
@@ -1130,18 +978,8 @@ fn se2_compose_inverse_act_between_match_matrices() {
         let ph = p.push(1.0);
         assert_close(&a.compose(&b).matrix(), &(ma * mb), TOL, "compose");
         assert_close(&(a * b).matrix(), &(ma * mb), TOL, "mul");
-        assert_close(
-            &a.inverse().matrix(),
-            &ma.try_inverse().unwrap(),
-            TOL,
-            "inverse",
-        );
-        assert_close(
-            &a.between(&b).matrix(),
-            &(ma.try_inverse().unwrap() * mb),
-            TOL,
-            "between",
-        );
+        assert_close(&a.inverse().matrix(), &ma.try_inverse().unwrap(), TOL, "inverse");
+        assert_close(&a.between(&b).matrix(), &(ma.try_inverse().unwrap() * mb), TOL, "between");
         assert_close(&a.act(&p).push(1.0), &(ma * ph), TOL, "act");
         assert_close(&(a * p).push(1.0), &(ma * ph), TOL, "mul vector");
         let rm: Matrix2<f64> = ma.fixed_view::<2, 2>(0, 0).into_owned();
@@ -1159,12 +997,7 @@ fn se2_adjoint_identity() {
         let lhs = x.compose(&SE2::exp(&xi)).compose(&x.inverse());
         let rhs = SE2::exp(&(x.adjoint() * xi));
         assert_close(&lhs.matrix(), &rhs.matrix(), TOL, "SE2 adjoint");
-        assert_close(
-            &SE2::exp(&xi).adjoint(),
-            &expm(&SE2::ad(&xi)),
-            1e-12,
-            "Ad(Exp) = exp(ad)",
-        );
+        assert_close(&SE2::exp(&xi).adjoint(), &expm(&SE2::ad(&xi)), 1e-12, "Ad(Exp) = exp(ad)");
     }
 }
 
@@ -1195,11 +1028,7 @@ fn se2_jacobian_inverses_relations_and_series() {
     let mut xis = se2_tangents(&mut r, 200, 1.8 * PI);
     for k in 0..=200 {
         let theta = 1e-10 * (PI / 1e-10_f64).powf(f64::from(k) / 200.0);
-        xis.push(Vector3::new(
-            theta,
-            r.random_range(-3.0..3.0),
-            r.random_range(-3.0..3.0),
-        ));
+        xis.push(Vector3::new(theta, r.random_range(-3.0..3.0), r.random_range(-3.0..3.0)));
     }
     for xi in xis {
         let jr = SE2::right_jacobian(&xi);
@@ -1233,12 +1062,7 @@ fn se2_agrees_with_planar_se3() {
         let xi6 = Vector6::new(0.0, 0.0, xi.x, xi.y, xi.z, 0.0);
         let t2 = SE2::exp(&xi);
         let t3 = SE3::exp(&xi6);
-        assert_close(
-            &t2.translation,
-            &t3.translation.fixed_rows::<2>(0).into_owned(),
-            1e-14,
-            "planar translation",
-        );
+        assert_close(&t2.translation, &t3.translation.fixed_rows::<2>(0).into_owned(), 1e-14, "planar translation");
         let jr6 = SE3::right_jacobian(&xi6);
         let jl6 = SE3::left_jacobian(&xi6);
         let jr3 = Matrix3::from_fn(|i, j| jr6[(idx[i], idx[j])]);

@@ -52,7 +52,12 @@ impl Factor for BetweenSE2 {
     fn robust_kernel(&self) -> Option<&RobustKernel> {
         self.robust.as_ref()
     }
-    fn evaluate(&self, vars: &[&dyn Variable], residual: &mut [f64], jacobian: Option<DMatrixViewMut<'_, f64>>) -> Result<(), FactorError> {
+    fn evaluate(
+        &self,
+        vars: &[&dyn Variable],
+        residual: &mut [f64],
+        jacobian: Option<DMatrixViewMut<'_, f64>>,
+    ) -> Result<(), FactorError> {
         let ti = variable_as::<SE2>(vars, 0)?;
         let tj = variable_as::<SE2>(vars, 1)?;
         let tij = ti.between(tj);
@@ -78,7 +83,12 @@ mod tests {
     #[test]
     fn jacobians_match_central_differences() {
         let mut rng = StdRng::seed_from_u64(11);
-        let mut pose = |rng: &mut StdRng| SE2::new(rng.random_range(-3.1..3.1), Vector2::new(rng.random_range(-5.0..5.0), rng.random_range(-5.0..5.0)));
+        let pose = |rng: &mut StdRng| {
+            SE2::new(
+                rng.random_range(-3.1..3.1),
+                Vector2::new(rng.random_range(-5.0..5.0), rng.random_range(-5.0..5.0)),
+            )
+        };
         for _ in 0..300 {
             let ti = pose(&mut rng);
             let tj = pose(&mut rng);

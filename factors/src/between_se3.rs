@@ -57,7 +57,12 @@ impl Factor for BetweenSE3 {
     fn robust_kernel(&self) -> Option<&RobustKernel> {
         self.robust.as_ref()
     }
-    fn evaluate(&self, vars: &[&dyn Variable], residual: &mut [f64], jacobian: Option<DMatrixViewMut<'_, f64>>) -> Result<(), FactorError> {
+    fn evaluate(
+        &self,
+        vars: &[&dyn Variable],
+        residual: &mut [f64],
+        jacobian: Option<DMatrixViewMut<'_, f64>>,
+    ) -> Result<(), FactorError> {
         let ti = variable_as::<SE3>(vars, 0)?;
         let tj = variable_as::<SE3>(vars, 1)?;
         let tij = ti.between(tj);

@@ -126,7 +126,8 @@ pub fn parse(text: &str, path: &Path, policy: NonPositiveDefinite) -> Result<G2o
             rest.iter()
                 .enumerate()
                 .map(|(k, s)| {
-                    let v: f64 = s.parse().map_err(|_| err(line, format!("{tag}: value {} ('{s}') is not a number", k + 1)))?;
+                    let v: f64 =
+                        s.parse().map_err(|_| err(line, format!("{tag}: value {} ('{s}') is not a number", k + 1)))?;
                     if v.is_finite() {
                         Ok(v)
                     } else {
@@ -161,7 +162,8 @@ pub fn parse(text: &str, path: &Path, policy: NonPositiveDefinite) -> Result<G2o
                     }
                 }
                 let info = DMatrix::from_fn(6, 6, |r, c| m[(G2O_TO_TANGENT_SE3[r], G2O_TO_TANGENT_SE3[c])]);
-                let (noise, changed) = noise_from_information(&info, policy).map_err(|m| err(line, format!("{tag}: information matrix {m}")))?;
+                let (noise, changed) = noise_from_information(&info, policy)
+                    .map_err(|m| err(line, format!("{tag}: information matrix {m}")))?;
                 projected += changed as usize;
                 let edge = Edge3 { i: id(n[0], 1)?, j: id(n[1], 2)?, z: SE3::new(q, Vector3::new(n[2], n[3], n[4])) };
                 if edge.i == edge.j {
@@ -177,7 +179,8 @@ pub fn parse(text: &str, path: &Path, policy: NonPositiveDefinite) -> Result<G2o
                 let n = nums(11, "i j dx dy dtheta I11 I12 I13 I22 I23 I33")?;
                 let m = Matrix3::new(n[5], n[6], n[7], n[6], n[8], n[9], n[7], n[9], n[10]);
                 let info = DMatrix::from_fn(3, 3, |r, c| m[(G2O_TO_TANGENT_SE2[r], G2O_TO_TANGENT_SE2[c])]);
-                let (noise, changed) = noise_from_information(&info, policy).map_err(|m| err(line, format!("{tag}: information matrix {m}")))?;
+                let (noise, changed) = noise_from_information(&info, policy)
+                    .map_err(|m| err(line, format!("{tag}: information matrix {m}")))?;
                 projected += changed as usize;
                 let edge = Edge2 { i: id(n[0], 1)?, j: id(n[1], 2)?, z: SE2::new(n[4], Vector2::new(n[2], n[3])) };
                 if edge.i == edge.j {
@@ -190,21 +193,26 @@ pub fn parse(text: &str, path: &Path, policy: NonPositiveDefinite) -> Result<G2o
                     return Err(err(line, "FIX: expected at least one vertex id".into()));
                 }
                 for (k, s) in rest.iter().enumerate() {
-                    let v: u64 = s.parse().map_err(|_| err(line, format!("FIX: id {} ('{s}') is not a non-negative integer", k + 1)))?;
+                    let v: u64 = s
+                        .parse()
+                        .map_err(|_| err(line, format!("FIX: id {} ('{s}') is not a non-negative integer", k + 1)))?;
                     fixed.push(Key(v));
                 }
             }
-            other => {
-                return Err(err(
-                    line,
-                    format!("unknown record '{other}'; expected VERTEX_SE3:QUAT, EDGE_SE3:QUAT, VERTEX_SE2, EDGE_SE2 or FIX"),
-                ))
-            }
+            other => return Err(err(
+                line,
+                format!(
+                    "unknown record '{other}'; expected VERTEX_SE3:QUAT, EDGE_SE3:QUAT, VERTEX_SE2, EDGE_SE2 or FIX"
+                ),
+            )),
         }
     }
     let is_3d = !(v3.is_empty() && e3.is_empty());
     if is_3d && !(v2.is_empty() && e2.is_empty()) {
-        return Err(G2oError::Invalid { path: path.to_path_buf(), message: "file mixes SE(3) and SE(2) records".into() });
+        return Err(G2oError::Invalid {
+            path: path.to_path_buf(),
+            message: "file mixes SE(3) and SE(2) records".into(),
+        });
     }
     if v3.is_empty() && e3.is_empty() && v2.is_empty() && e2.is_empty() {
         return Err(G2oError::Invalid { path: path.to_path_buf(), message: "no vertices and no edges".into() });
@@ -215,12 +223,20 @@ pub fn parse(text: &str, path: &Path, policy: NonPositiveDefinite) -> Result<G2o
     if is_3d {
         chained = v3.is_empty();
         let poses = if chained {
-            chain(e3.iter().map(|(e, _)| (e.i, e.j, e.z)).collect(), SE3::identity(), |a, z| a.compose(z), |z| z.inverse())
+            chain(
+                e3.iter().map(|(e, _)| (e.i, e.j, e.z)).collect(),
+                SE3::identity(),
+                |a, z| a.compose(z),
+                |z| z.inverse(),
+            )
         } else {
             v3
         };
         for (id, p) in poses {
-            values.insert(Key(id), p).map_err(|_| G2oError::Invalid { path: path.to_path_buf(), message: format!("vertex {id} is defined twice") })?;
+            values.insert(Key(id), p).map_err(|_| G2oError::Invalid {
+                path: path.to_path_buf(),
+                message: format!("vertex {id} is defined twice"),
+            })?;
         }
         for (e, noise) in e3 {
             graph.add(BetweenSE3::new(Key(e.i), Key(e.j), e.z, noise));
@@ -228,12 +244,20 @@ pub fn parse(text: &str, path: &Path, policy: NonPositiveDefinite) -> Result<G2o
     } else {
         chained = v2.is_empty();
         let poses = if chained {
-            chain(e2.iter().map(|(e, _)| (e.i, e.j, e.z)).collect(), SE2::identity(), |a, z| a.compose(z), |z| z.inverse())
+            chain(
+                e2.iter().map(|(e, _)| (e.i, e.j, e.z)).collect(),
+                SE2::identity(),
+                |a, z| a.compose(z),
+                |z| z.inverse(),
+            )
         } else {
             v2
         };
         for (id, p) in poses {
-            values.insert(Key(id), p).map_err(|_| G2oError::Invalid { path: path.to_path_buf(), message: format!("vertex {id} is defined twice") })?;
+            values.insert(Key(id), p).map_err(|_| G2oError::Invalid {
+                path: path.to_path_buf(),
+                message: format!("vertex {id} is defined twice"),
+            })?;
         }
         for (e, noise) in e2 {
             graph.add(BetweenSE2::new(Key(e.i), Key(e.j), e.z, noise));
@@ -242,13 +266,19 @@ pub fn parse(text: &str, path: &Path, policy: NonPositiveDefinite) -> Result<G2o
     for f in graph.factors() {
         for k in f.keys() {
             if !values.contains(*k) {
-                return Err(G2oError::Invalid { path: path.to_path_buf(), message: format!("an edge refers to vertex {k}, which is not defined") });
+                return Err(G2oError::Invalid {
+                    path: path.to_path_buf(),
+                    message: format!("an edge refers to vertex {k}, which is not defined"),
+                });
             }
         }
     }
     for k in &fixed {
         if !values.contains(*k) {
-            return Err(G2oError::Invalid { path: path.to_path_buf(), message: format!("FIX names vertex {k}, which is not defined") });
+            return Err(G2oError::Invalid {
+                path: path.to_path_buf(),
+                message: format!("FIX names vertex {k}, which is not defined"),
+            });
         }
     }
     Ok(G2oGraph { graph, values, fixed, is_3d, chained_initialization: chained, projected_edges: projected })
@@ -261,11 +291,13 @@ const G2O_TO_TANGENT_SE2: [usize; 3] = [2, 0, 1];
 
 fn quaternion(x: f64, y: f64, z: f64, w: f64) -> Result<SO3, String> {
     let n = (x * x + y * y + z * z + w * w).sqrt();
-    if !(n > 1e-6) {
+    if n.is_nan() || n <= 1e-6 {
         return Err(format!("quaternion ({x}, {y}, {z}, {w}) has norm {n}; expected a unit quaternion"));
     }
     if (n - 1.0).abs() > 1e-3 {
-        return Err(format!("quaternion ({x}, {y}, {z}, {w}) has norm {n:.6}; expected a unit quaternion (|q| = 1 within 1e-3)"));
+        return Err(format!(
+            "quaternion ({x}, {y}, {z}, {w}) has norm {n:.6}; expected a unit quaternion (|q| = 1 within 1e-3)"
+        ));
     }
     Ok(SO3::from_quaternion(UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z))))
 }
@@ -280,7 +312,12 @@ fn noise_from_information(info: &DMatrix<f64>, policy: NonPositiveDefinite) -> R
 }
 
 /// Initial poses from edges: odometry chain from the smallest id, then breadth first.
-fn chain<P: Copy>(edges: Vec<(u64, u64, P)>, origin: P, compose: impl Fn(&P, &P) -> P, inverse: impl Fn(&P) -> P) -> Vec<(u64, P)> {
+fn chain<P: Copy>(
+    edges: Vec<(u64, u64, P)>,
+    origin: P,
+    compose: impl Fn(&P, &P) -> P,
+    inverse: impl Fn(&P) -> P,
+) -> Vec<(u64, P)> {
     let mut adj: BTreeMap<u64, Vec<(u64, P, bool)>> = BTreeMap::new();
     for &(i, j, z) in &edges {
         adj.entry(i).or_default().push((j, z, true));
@@ -351,7 +388,14 @@ pub fn to_string(graph: &FactorGraph, values: &Values, fixed: &[Key]) -> Result<
             let (i, j) = (f.keys()[0].0, f.keys()[1].0);
             let info = f.noise_model().information();
             let inv = invert_perm(&G2O_TO_TANGENT_SE2);
-            write!(s, "EDGE_SE2 {i} {j} {} {} {}", e.measured.translation.x, e.measured.translation.y, e.measured.theta()).unwrap();
+            write!(
+                s,
+                "EDGE_SE2 {i} {j} {} {} {}",
+                e.measured.translation.x,
+                e.measured.translation.y,
+                e.measured.theta()
+            )
+            .unwrap();
             for r in 0..3 {
                 for c in r..3 {
                     write!(s, " {}", info[(inv[r], inv[c])]).unwrap();

@@ -32,7 +32,12 @@ impl Factor for PriorSE2 {
     fn noise_model(&self) -> &NoiseModel {
         &self.noise
     }
-    fn evaluate(&self, vars: &[&dyn Variable], residual: &mut [f64], jacobian: Option<DMatrixViewMut<'_, f64>>) -> Result<(), FactorError> {
+    fn evaluate(
+        &self,
+        vars: &[&dyn Variable],
+        residual: &mut [f64],
+        jacobian: Option<DMatrixViewMut<'_, f64>>,
+    ) -> Result<(), FactorError> {
         let t = variable_as::<SE2>(vars, 0)?;
         let e = self.measured.between(t).log();
         residual.copy_from_slice(e.as_slice());

@@ -46,7 +46,12 @@ impl Factor for PriorSE3 {
     fn robust_kernel(&self) -> Option<&RobustKernel> {
         self.robust.as_ref()
     }
-    fn evaluate(&self, vars: &[&dyn Variable], residual: &mut [f64], jacobian: Option<DMatrixViewMut<'_, f64>>) -> Result<(), FactorError> {
+    fn evaluate(
+        &self,
+        vars: &[&dyn Variable],
+        residual: &mut [f64],
+        jacobian: Option<DMatrixViewMut<'_, f64>>,
+    ) -> Result<(), FactorError> {
         let t = variable_as::<SE3>(vars, 0)?;
         let e = self.measured.between(t).log();
         residual.copy_from_slice(e.as_slice());

@@ -74,17 +74,7 @@ fn rot_like(p: f64, q: f64) -> Matrix2<f64> {
 
 /// Assembles `[[1, 0], [c, m]]`.
 fn lower_block(c: &Vector2<f64>, m: &Matrix2<f64>) -> Matrix3<f64> {
-    Matrix3::new(
-        1.0,
-        0.0,
-        0.0,
-        c.x,
-        m[(0, 0)],
-        m[(0, 1)],
-        c.y,
-        m[(1, 0)],
-        m[(1, 1)],
-    )
+    Matrix3::new(1.0, 0.0, 0.0, c.x, m[(0, 0)], m[(0, 1)], c.y, m[(1, 0)], m[(1, 1)])
 }
 
 /// Splits `ξ = [ω; v]`.
@@ -96,10 +86,7 @@ impl SE2 {
     /// Builds a transformation from an angle (wrapped to `(-π, π]`) and a
     /// translation.
     pub fn new(theta: f64, translation: Vector2<f64>) -> Self {
-        Self {
-            theta: wrap_angle(theta),
-            translation,
-        }
+        Self { theta: wrap_angle(theta), translation }
     }
 
     /// The identity transformation.
@@ -121,17 +108,7 @@ impl SE2 {
     /// Homogeneous 3x3 matrix `[[R, t], [0, 1]]`.
     pub fn matrix(&self) -> Matrix3<f64> {
         let (s, c) = self.theta.sin_cos();
-        Matrix3::new(
-            c,
-            -s,
-            self.translation.x,
-            s,
-            c,
-            self.translation.y,
-            0.0,
-            0.0,
-            1.0,
-        )
+        Matrix3::new(c, -s, self.translation.x, s, c, self.translation.y, 0.0, 0.0, 1.0)
     }
 
     /// The 3x3 matrix `ξ^ = [[ω J, v], [0, 0]]` of `[ω; vx; vy]`.
@@ -162,18 +139,12 @@ impl SE2 {
 
     /// Composition `self · other`: `(θ₁ + θ₂, R₁ t₂ + t₁)`.
     pub fn compose(&self, other: &Self) -> Self {
-        Self::new(
-            self.theta + other.theta,
-            self.rotation_matrix() * other.translation + self.translation,
-        )
+        Self::new(self.theta + other.theta, self.rotation_matrix() * other.translation + self.translation)
     }
 
     /// Inverse `(-θ, -R(θ)ᵀ t)`.
     pub fn inverse(&self) -> Self {
-        Self::new(
-            -self.theta,
-            -(self.rotation_matrix().transpose() * self.translation),
-        )
+        Self::new(-self.theta, -(self.rotation_matrix().transpose() * self.translation))
     }
 
     /// Transforms a point: `R p + t`.
@@ -183,10 +154,7 @@ impl SE2 {
 
     /// Relative transformation `self⁻¹ · other`.
     pub fn between(&self, other: &Self) -> Self {
-        Self::new(
-            other.theta - self.theta,
-            self.rotation_matrix().transpose() * (other.translation - self.translation),
-        )
+        Self::new(other.theta - self.theta, self.rotation_matrix().transpose() * (other.translation - self.translation))
     }
 
     /// Adjoint `Ad_T = [[1, 0, 0], [t_y, R₀₀, R₀₁], [-t_x, R₁₀, R₁₁]]` in

@@ -47,10 +47,7 @@ pub struct SE3 {
 
 /// Splits `ξ = [ω; v]`.
 fn split(xi: &Vector6<f64>) -> (Vector3<f64>, Vector3<f64>) {
-    (
-        xi.fixed_rows::<3>(0).into_owned(),
-        xi.fixed_rows::<3>(3).into_owned(),
-    )
+    (xi.fixed_rows::<3>(0).into_owned(), xi.fixed_rows::<3>(3).into_owned())
 }
 
 /// Assembles `[[a, 0], [c, d]]`.
@@ -84,10 +81,7 @@ fn q_block(rho: &Vector3<f64>, phi: &Vector3<f64>) -> Matrix3<f64> {
 impl SE3 {
     /// Builds a transformation from its rotation and translation.
     pub fn new(rotation: SO3, translation: Vector3<f64>) -> Self {
-        Self {
-            rotation,
-            translation,
-        }
+        Self { rotation, translation }
     }
 
     /// The identity transformation.
@@ -107,8 +101,7 @@ impl SE3 {
     /// Homogeneous 4x4 matrix `[[R, t], [0, 1]]`.
     pub fn matrix(&self) -> Matrix4<f64> {
         let mut m = Matrix4::identity();
-        m.fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(&self.rotation.matrix());
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.rotation.matrix());
         m.fixed_view_mut::<3, 1>(0, 3).copy_from(&self.translation);
         m
     }
@@ -145,10 +138,7 @@ impl SE3 {
 
     /// Composition `self · other`: `(R₁R₂, R₁t₂ + t₁)`.
     pub fn compose(&self, other: &Self) -> Self {
-        Self::new(
-            self.rotation.compose(&other.rotation),
-            self.rotation.act(&other.translation) + self.translation,
-        )
+        Self::new(self.rotation.compose(&other.rotation), self.rotation.act(&other.translation) + self.translation)
     }
 
     /// Inverse `(Rᵀ, -Rᵀ t)`.
@@ -166,10 +156,7 @@ impl SE3 {
     /// = T_a_b`).
     pub fn between(&self, other: &Self) -> Self {
         let r_inv = self.rotation.inverse();
-        Self::new(
-            r_inv.compose(&other.rotation),
-            r_inv.act(&(other.translation - self.translation)),
-        )
+        Self::new(r_inv.compose(&other.rotation), r_inv.act(&(other.translation - self.translation)))
     }
 
     /// Adjoint `Ad_T = [[R, 0], [t^ R, R]]` in `[ω; v]` order, so that

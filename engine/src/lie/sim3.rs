@@ -65,11 +65,7 @@ pub struct Sim3 {
 
 /// Splits `ξ = [ω; v; σ]`.
 fn split(xi: &Vector7) -> (Vector3<f64>, Vector3<f64>, f64) {
-    (
-        xi.fixed_rows::<3>(0).into_owned(),
-        xi.fixed_rows::<3>(3).into_owned(),
-        xi[6],
-    )
+    (xi.fixed_rows::<3>(0).into_owned(), xi.fixed_rows::<3>(3).into_owned(), xi[6])
 }
 
 /// Coefficients `(A, B, C)` of `W(ω, σ) = A I + B Ω + C Ω²` as functions of
@@ -162,9 +158,7 @@ fn phi_series(m: &Matrix7) -> Matrix7 {
 
 /// 7x7 LU inverse, or a matrix of NaN if exactly singular.
 fn inverse7(m: &Matrix7) -> Matrix7 {
-    m.lu()
-        .try_inverse()
-        .unwrap_or_else(|| Matrix7::from_element(f64::NAN))
+    m.lu().try_inverse().unwrap_or_else(|| Matrix7::from_element(f64::NAN))
 }
 
 impl Sim3 {
@@ -172,11 +166,7 @@ impl Sim3 {
     /// is a precondition, checked in debug builds).
     pub fn new(rotation: SO3, translation: Vector3<f64>, scale: f64) -> Self {
         debug_assert!(scale > 0.0, "Sim3 scale must be positive, got {scale}");
-        Self {
-            rotation,
-            translation,
-            scale,
-        }
+        Self { rotation, translation, scale }
     }
 
     /// The identity similarity.
@@ -188,8 +178,7 @@ impl Sim3 {
     pub fn hat(xi: &SVector<f64, 7>) -> Matrix4<f64> {
         let (w, v, sigma) = split(xi);
         let mut m = Matrix4::zeros();
-        m.fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(&(hat(&w) + Matrix3::identity() * sigma));
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&(hat(&w) + Matrix3::identity() * sigma));
         m.fixed_view_mut::<3, 1>(0, 3).copy_from(&v);
         m
     }
@@ -201,8 +190,7 @@ impl Sim3 {
         let mut m = Matrix7::zeros();
         m.fixed_view_mut::<3, 3>(0, 0).copy_from(&wh);
         m.fixed_view_mut::<3, 3>(3, 0).copy_from(&hat(&v));
-        m.fixed_view_mut::<3, 3>(3, 3)
-            .copy_from(&(wh + Matrix3::identity() * sigma));
+        m.fixed_view_mut::<3, 3>(3, 3).copy_from(&(wh + Matrix3::identity() * sigma));
         m.fixed_view_mut::<3, 1>(3, 6).copy_from(&-v);
         m
     }
@@ -250,8 +238,7 @@ impl Sim3 {
     /// Homogeneous 4x4 matrix `[[s R, t], [0, 1]]`.
     pub fn matrix(&self) -> Matrix4<f64> {
         let mut m = Matrix4::identity();
-        m.fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(&(self.rotation.matrix() * self.scale));
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&(self.rotation.matrix() * self.scale));
         m.fixed_view_mut::<3, 1>(0, 3).copy_from(&self.translation);
         m
     }
@@ -262,8 +249,7 @@ impl Sim3 {
         let r = self.rotation.matrix();
         let mut m = Matrix7::zeros();
         m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-        m.fixed_view_mut::<3, 3>(3, 0)
-            .copy_from(&(hat(&self.translation) * r));
+        m.fixed_view_mut::<3, 3>(3, 0).copy_from(&(hat(&self.translation) * r));
         m.fixed_view_mut::<3, 3>(3, 3).copy_from(&(r * self.scale));
         m.fixed_view_mut::<3, 1>(3, 6).copy_from(&-self.translation);
         m[(6, 6)] = 1.0;

@@ -48,18 +48,14 @@ pub fn hat(w: &Vector3<f64>) -> Matrix3<f64> {
 ///
 /// For a skew-symmetric `m` this is exactly `(m₂₁, m₀₂, m₁₀)`.
 pub fn vee(m: &Matrix3<f64>) -> Vector3<f64> {
-    Vector3::new(
-        0.5 * (m[(2, 1)] - m[(1, 2)]),
-        0.5 * (m[(0, 2)] - m[(2, 0)]),
-        0.5 * (m[(1, 0)] - m[(0, 1)]),
-    )
+    Vector3::new(0.5 * (m[(2, 1)] - m[(1, 2)]), 0.5 * (m[(0, 2)] - m[(2, 0)]), 0.5 * (m[(1, 0)] - m[(0, 1)]))
 }
 
 /// A 3-D rotation, stored as a Hamilton unit quaternion.
 ///
 /// Equality (`PartialEq`) compares quaternion coefficients, so `q` and `-q`
-/// (the same rotation) compare unequal; compare rotations with
-/// `a.between`-style logs or matrices when that matters.
+/// (the same rotation) compare unequal; compare rotations through
+/// `a.inverse().compose(&b).log()` or their matrices when that matters.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SO3 {
     q: UnitQuaternion<f64>,
@@ -68,9 +64,7 @@ pub struct SO3 {
 impl SO3 {
     /// The identity rotation.
     pub fn identity() -> Self {
-        Self {
-            q: UnitQuaternion::identity(),
-        }
+        Self { q: UnitQuaternion::identity() }
     }
 
     /// Wraps a unit quaternion (Hamilton convention).
@@ -92,9 +86,7 @@ impl SO3 {
             return None;
         }
         let qs = q / m;
-        Some(Self {
-            q: UnitQuaternion::new_normalize(qs),
-        })
+        Some(Self { q: UnitQuaternion::new_normalize(qs) })
     }
 
     /// The rotation nearest (in Frobenius norm) to an arbitrary 3x3 matrix:
@@ -104,14 +96,7 @@ impl SO3 {
     /// non-finite entry (or whose SVD does not converge) yields a rotation
     /// whose quaternion is all NaN, so that the error propagates visibly.
     pub fn from_matrix(m: &Matrix3<f64>) -> Self {
-        let nan = Self {
-            q: UnitQuaternion::new_unchecked(Quaternion::new(
-                f64::NAN,
-                f64::NAN,
-                f64::NAN,
-                f64::NAN,
-            )),
-        };
+        let nan = Self { q: UnitQuaternion::new_unchecked(Quaternion::new(f64::NAN, f64::NAN, f64::NAN, f64::NAN)) };
         if !m.iter().all(|c| c.is_finite()) {
             return nan;
         }
@@ -127,9 +112,7 @@ impl SO3 {
         let last = u.column(2) * d;
         u.set_column(2, &last);
         let r = u * v_t;
-        Self {
-            q: UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)),
-        }
+        Self { q: UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)) }
     }
 
     /// The unit quaternion of this rotation.
@@ -149,9 +132,7 @@ impl SO3 {
         // sin(θ/2)/θ = ½ sinc(θ/2)
         let k = 0.5 * coeffs::sinc(half);
         let v = w * k;
-        Self {
-            q: UnitQuaternion::new_unchecked(Quaternion::new(half.cos(), v.x, v.y, v.z)),
-        }
+        Self { q: UnitQuaternion::new_unchecked(Quaternion::new(half.cos(), v.x, v.y, v.z)) }
     }
 
     /// Logarithm map: the rotation vector `ω` with `|ω| ∈ [0, π]`.
@@ -180,16 +161,12 @@ impl SO3 {
     /// Composition `self · other` (apply `other` first). The result is
     /// renormalized to keep the quaternion unit over long chains.
     pub fn compose(&self, other: &Self) -> Self {
-        Self {
-            q: UnitQuaternion::new_normalize(self.q.into_inner() * other.q.into_inner()),
-        }
+        Self { q: UnitQuaternion::new_normalize(self.q.into_inner() * other.q.into_inner()) }
     }
 
     /// Inverse rotation (the conjugate quaternion).
     pub fn inverse(&self) -> Self {
-        Self {
-            q: self.q.inverse(),
-        }
+        Self { q: self.q.inverse() }
     }
 
     /// Rotates a point: `R p`.
@@ -207,8 +184,7 @@ impl SO3 {
     pub fn right_jacobian(w: &Vector3<f64>) -> Matrix3<f64> {
         let theta = w.norm();
         let wh = hat(w);
-        Matrix3::identity() - wh * coeffs::one_minus_cos_over_t2(theta)
-            + wh * wh * coeffs::t_minus_sin_over_t3(theta)
+        Matrix3::identity() - wh * coeffs::one_minus_cos_over_t2(theta) + wh * wh * coeffs::t_minus_sin_over_t3(theta)
     }
 
     /// Inverse right Jacobian

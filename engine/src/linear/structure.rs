@@ -65,7 +65,11 @@ pub struct BlockStructure {
 impl BlockStructure {
     /// Builds the pattern from the block sizes and, per factor, the blocks it touches
     /// (`None` = fixed variable). Returns the structure and the slots of every factor.
-    pub fn new(block_dims: Vec<usize>, factor_blocks: &[Vec<Option<u32>>], factor_dims: &[Vec<usize>]) -> (Self, Vec<FactorSlots>) {
+    pub fn new(
+        block_dims: Vec<usize>,
+        factor_blocks: &[Vec<Option<u32>>],
+        factor_dims: &[Vec<usize>],
+    ) -> (Self, Vec<FactorSlots>) {
         let nb = block_dims.len();
         let mut block_offsets = Vec::with_capacity(nb);
         let mut n = 0;
@@ -168,7 +172,8 @@ mod tests {
     #[test]
     fn pattern_of_a_chain_with_a_fixed_variable() {
         // blocks 0 (dim 2), 1 (dim 3); factor A on (fixed, 0), factor B on (0, 1).
-        let (s, slots) = BlockStructure::new(vec![2, 3], &[vec![None, Some(0)], vec![Some(0), Some(1)]], &[vec![2, 2], vec![2, 3]]);
+        let (s, slots) =
+            BlockStructure::new(vec![2, 3], &[vec![None, Some(0)], vec![Some(0), Some(1)]], &[vec![2, 2], vec![2, 3]]);
         assert_eq!(s.n, 5);
         // column 0: row 0; column 1: rows 0,1; columns 2..5: rows 0,1 then diag rows.
         assert_eq!(s.col_ptr, vec![0, 1, 3, 6, 10, 15]);

@@ -33,7 +33,7 @@ pub(super) fn run(opt: &mut Optimizer<'_>, _initial_cost: f64) -> Result<(Termin
             return Ok((Termination::StepTolerance, cost));
         }
         let new_cost = opt.cost_at_step(&delta);
-        if !(new_cost <= cost) {
+        if new_cost.is_nan() || new_cost > cost {
             return Ok((Termination::CostIncreased, cost));
         }
         opt.accept_candidate();

@@ -57,7 +57,7 @@ pub(super) fn run(opt: &mut Optimizer<'_>, initial_cost: f64) -> Result<(Termina
             if new_cost.is_finite() && predicted > 0.0 && ratio > 0.0 {
                 opt.accept_candidate();
                 let decrease = (cost - new_cost) / cost.max(f64::MIN_POSITIVE);
-                mu *= (1.0f64 / 3.0).max(1.0 - (2.0 * ratio - 1.0).powi(3));
+                mu *= opt.options.min_damping_decrease.max(1.0 - (2.0 * ratio - 1.0).powi(3));
                 mu = mu.max(1e-16);
                 nu = 2.0;
                 opt.record(new_cost, mu, step, tries);

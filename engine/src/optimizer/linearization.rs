@@ -38,7 +38,12 @@ pub(super) struct Linearization {
 }
 
 impl Linearization {
-    pub fn new(graph: &FactorGraph, factor_vars: Vec<Vec<usize>>, slots: Vec<FactorSlots>, structure: &BlockStructure) -> Self {
+    pub fn new(
+        graph: &FactorGraph,
+        factor_vars: Vec<Vec<usize>>,
+        slots: Vec<FactorSlots>,
+        structure: &BlockStructure,
+    ) -> Self {
         let work = graph
             .factors()
             .iter()
@@ -46,8 +51,18 @@ impl Linearization {
             .map(|(f, s)| {
                 let m = f.residual_dim();
                 let nf = s.jac_width;
-                let nblocks: usize = s.pairs.iter().map(|p| dim_of(s, p.local_row as usize, structure) * dim_of(s, p.local_col as usize, structure)).sum();
-                FactorWork { residual: vec![0.0; m], jacobian: vec![0.0; m * nf], blocks: vec![0.0; nblocks], grad: vec![0.0; nf], cost: 0.0 }
+                let nblocks: usize = s
+                    .pairs
+                    .iter()
+                    .map(|p| dim_of(s, p.local_row as usize, structure) * dim_of(s, p.local_col as usize, structure))
+                    .sum();
+                FactorWork {
+                    residual: vec![0.0; m],
+                    jacobian: vec![0.0; m * nf],
+                    blocks: vec![0.0; nblocks],
+                    grad: vec![0.0; nf],
+                    cost: 0.0,
+                }
             })
             .collect();
         Self {
@@ -208,4 +223,3 @@ impl Linearization {
 fn dim_of(s: &FactorSlots, local: usize, structure: &BlockStructure) -> usize {
     structure.block_dims[s.blocks[local].expect("pair of free blocks") as usize]
 }
-

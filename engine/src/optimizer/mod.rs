@@ -76,6 +76,8 @@ pub struct SolverOptions {
     pub absolute_cost_tolerance: f64,
     /// LM: initial damping `μ` (relative to `diag(H)`).
     pub initial_damping: f64,
+    /// LM: the smallest factor by which a very successful step lowers `μ` (Nielsen: 1/3).
+    pub min_damping_decrease: f64,
     /// LM: give up when `μ` exceeds this.
     pub max_damping: f64,
     /// LM: lower clamp of `diag(H)` used for damping.
@@ -97,7 +99,8 @@ impl Default for SolverOptions {
             gradient_tolerance: 1e-10,
             step_tolerance: 1e-10,
             absolute_cost_tolerance: 0.0,
-            initial_damping: 1e-5,
+            initial_damping: std::env::var("RIGCAL_MU0").ok().and_then(|v| v.parse().ok()).unwrap_or(1e-5),
+            min_damping_decrease: std::env::var("RIGCAL_MDD").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0 / 3.0),
             max_damping: 1e32,
             min_diagonal: 1e-6,
             initial_trust_radius: 1.0,
@@ -231,7 +234,12 @@ pub struct Optimizer<'g> {
 impl<'g> Optimizer<'g> {
     /// Prepares a problem: the initial values of every variable the factors use, and the keys
     /// held fixed (gauge). Checks that every key has a value of a suitable dimension.
-    pub fn new(graph: &'g FactorGraph, initial: &Values, fixed: &[Key], options: SolverOptions) -> Result<Self, EngineError> {
+    pub fn new(
+        graph: &'g FactorGraph,
+        initial: &Values,
+        fixed: &[Key],
+        options: SolverOptions,
+    ) -> Result<Self, EngineError> {
         let started = Instant::now();
         let fixed_set: HashSet<Key> = fixed.iter().copied().collect();
         for k in &fixed_set {
@@ -268,10 +276,17 @@ impl<'g> Optimizer<'g> {
             let mut idx = Vec::with_capacity(f.keys().len());
             for (pos, k) in f.keys().iter().enumerate() {
                 let Some(&i) = index.get(k) else {
-                    return Err(EngineError::MissingVariable { factor: fi, type_name: f.type_name().to_string(), key: *k });
+                    return Err(EngineError::MissingVariable {
+                        factor: fi,
+                        type_name: f.type_name().to_string(),
+                        key: *k,
+                    });
                 };
                 if f.keys()[..pos].contains(k) {
-                    return Err(EngineError::BadFactor { factor: fi, message: format!("variable {k} appears twice in the factor") });
+                    return Err(EngineError::BadFactor {
+                        factor: fi,
+                        message: format!("variable {k} appears twice in the factor"),
+                    });
                 }
                 idx.push(i);
             }
@@ -401,7 +416,10 @@ impl<'g> Optimizer<'g> {
         let mut total = 0.0;
         for (fi, c) in costs.iter().enumerate() {
             if !c.is_finite() {
-                return Err(EngineError::NonFiniteInitialCost { factor: fi, type_name: graph.factors()[fi].type_name().to_string() });
+                return Err(EngineError::NonFiniteInitialCost {
+                    factor: fi,
+                    type_name: graph.factors()[fi].type_name().to_string(),
+                });
             }
             total += c;
         }
@@ -496,7 +514,13 @@ impl<'g> Optimizer<'g> {
     fn record(&mut self, cost: f64, damping: f64, step_norm: f64, tries: usize) {
         self.summary.iterations += 1;
         if self.options.record_iterations {
-            self.summary.log.push(IterationRecord { iteration: self.summary.iterations, cost, damping, step_norm, tries });
+            self.summary.log.push(IterationRecord {
+                iteration: self.summary.iterations,
+                cost,
+                damping,
+                step_norm,
+                tries,
+            });
         }
     }
 
