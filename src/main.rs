@@ -2,7 +2,7 @@
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use rigcal::solve::{solve_file, SolveError, SolveReport};
+use rigcal::solve::{solve_file, Initialization, SolveError, SolveReport};
 use rigcal_engine::{SolverKind, SolverOptions};
 use rigcal_factors::g2o::{self, NonPositiveDefinite};
 use std::path::PathBuf;
@@ -34,6 +34,10 @@ enum Command {
         /// Relative cost decrease below which the solve stops.
         #[arg(long, default_value_t = 1e-6)]
         function_tolerance: f64,
+        /// Start from the file's values (none), from the chordal initialization of a 3D graph
+        /// (chordal), or from whichever of the two has the lower cost (auto).
+        #[arg(long, default_value = "auto")]
+        init: Initialization,
         /// Print one JSON object instead of the human summary.
         #[arg(long)]
         json: bool,
@@ -70,6 +74,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             max_iterations,
             threads,
             function_tolerance,
+            init,
             json,
             verbose,
             output,
@@ -84,7 +89,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 ..SolverOptions::default()
             };
             let policy = if project_information { NonPositiveDefinite::Project } else { NonPositiveDefinite::Error };
-            let outcome = solve_file(&file, policy, options)?;
+            let outcome = solve_file(&file, policy, init, options)?;
+            let (init_seconds, file_cost) = (outcome.init_seconds, outcome.file_cost);
             let s = &outcome.summary;
             if let Some(out) = &output {
                 let text = g2o::to_string(&outcome.graph.graph, &outcome.values, &outcome.fixed)
@@ -100,7 +106,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     iterations: s.iterations,
                     converged: s.converged,
                     termination: s.termination,
-                    solve_seconds: s.total_seconds,
+                    solve_seconds: s.total_seconds + init_seconds,
+                    init_seconds,
+                    file_cost,
                     variables: s.variables,
                     factors: s.factors,
                     projected_information_matrices: outcome.graph.projected_edges,
@@ -136,6 +144,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     s.iterations,
                     s.linear_solves
                 );
+                if init != Initialization::None && outcome.graph.is_3d {
+                    println!(
+                        "initialization {init:?}: {init_seconds:.3} s (cost at the file's values {file_cost:.6e})"
+                    );
+                }
                 println!(
                     "termination: {:?} ({})",
                     s.termination,

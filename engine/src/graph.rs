@@ -1,7 +1,10 @@
 //! [`FactorGraph`]: the list of factors of a problem, serializable as a whole.
 
+use crate::error::EngineError;
 use crate::factor::Factor;
 use crate::key::Key;
+use crate::values::Values;
+use crate::variable::Variable;
 use serde::{Deserialize, Serialize};
 
 /// An ordered list of factors. Serializes through typetag, so any registered factor type
@@ -42,5 +45,34 @@ impl FactorGraph {
         k.sort_unstable();
         k.dedup();
         k
+    }
+
+    /// The cost `0.5 Σ ρ(‖W r‖²)` at `values` (sequential; `+∞` terms where a factor is undefined).
+    pub fn cost(&self, values: &Values) -> Result<f64, EngineError> {
+        let mut total = 0.0;
+        let mut r = Vec::new();
+        for (fi, f) in self.factors.iter().enumerate() {
+            let mut vars: Vec<&dyn Variable> = Vec::with_capacity(f.keys().len());
+            for k in f.keys() {
+                let v = values.get_dyn(*k).ok_or_else(|| EngineError::MissingVariable {
+                    factor: fi,
+                    type_name: f.type_name().to_string(),
+                    key: *k,
+                })?;
+                vars.push(v);
+            }
+            r.clear();
+            r.resize(f.residual_dim(), 0.0);
+            if f.evaluate(&vars, &mut r, None).is_err() {
+                return Ok(f64::INFINITY);
+            }
+            f.noise_model().whiten(&mut r);
+            let s: f64 = r.iter().map(|x| x * x).sum();
+            total += match f.robust_kernel() {
+                Some(k) => 0.5 * k.evaluate(s)[0],
+                None => 0.5 * s,
+            };
+        }
+        Ok(if total.is_finite() { total } else { f64::INFINITY })
     }
 }

@@ -22,7 +22,7 @@
 use crate::{BetweenSE2, BetweenSE3};
 use nalgebra::{DMatrix, Matrix3, Matrix6, Quaternion, UnitQuaternion, Vector2, Vector3};
 use rigcal_engine::factor::factor_as;
-use rigcal_engine::{downcast, FactorGraph, Key, NoiseModel, Values, SE2, SE3, SO3};
+use rigcal_engine::{downcast, FactorGraph, Key, NoiseError, NoiseModel, Values, SE2, SE3, SO3};
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -113,6 +113,7 @@ pub fn parse(text: &str, path: &Path, policy: NonPositiveDefinite) -> Result<G2o
     let mut e2: Vec<(Edge2, NoiseModel)> = Vec::new();
     let mut fixed = Vec::new();
     let mut projected = 0;
+    let mut not_pd: Vec<(usize, f64)> = Vec::new();
     for (ln, raw) in text.lines().enumerate() {
         let line = ln + 1;
         let content = raw.split('#').next().unwrap_or("");
@@ -162,8 +163,8 @@ pub fn parse(text: &str, path: &Path, policy: NonPositiveDefinite) -> Result<G2o
                     }
                 }
                 let info = DMatrix::from_fn(6, 6, |r, c| m[(G2O_TO_TANGENT_SE3[r], G2O_TO_TANGENT_SE3[c])]);
-                let (noise, changed) = noise_from_information(&info, policy)
-                    .map_err(|m| err(line, format!("{tag}: information matrix {m}")))?;
+                let (noise, changed) = noise_from_information(&info, policy, &mut not_pd, line)
+                    .map_err(|m| err(line, format!("{tag}: information {m}")))?;
                 projected += changed as usize;
                 let edge = Edge3 { i: id(n[0], 1)?, j: id(n[1], 2)?, z: SE3::new(q, Vector3::new(n[2], n[3], n[4])) };
                 if edge.i == edge.j {
@@ -179,8 +180,8 @@ pub fn parse(text: &str, path: &Path, policy: NonPositiveDefinite) -> Result<G2o
                 let n = nums(11, "i j dx dy dtheta I11 I12 I13 I22 I23 I33")?;
                 let m = Matrix3::new(n[5], n[6], n[7], n[6], n[8], n[9], n[7], n[9], n[10]);
                 let info = DMatrix::from_fn(3, 3, |r, c| m[(G2O_TO_TANGENT_SE2[r], G2O_TO_TANGENT_SE2[c])]);
-                let (noise, changed) = noise_from_information(&info, policy)
-                    .map_err(|m| err(line, format!("{tag}: information matrix {m}")))?;
+                let (noise, changed) = noise_from_information(&info, policy, &mut not_pd, line)
+                    .map_err(|m| err(line, format!("{tag}: information {m}")))?;
                 projected += changed as usize;
                 let edge = Edge2 { i: id(n[0], 1)?, j: id(n[1], 2)?, z: SE2::new(n[4], Vector2::new(n[2], n[3])) };
                 if edge.i == edge.j {
@@ -199,13 +200,29 @@ pub fn parse(text: &str, path: &Path, policy: NonPositiveDefinite) -> Result<G2o
                     fixed.push(Key(v));
                 }
             }
-            other => return Err(err(
-                line,
-                format!(
+            other => {
+                return Err(err(
+                    line,
+                    format!(
                     "unknown record '{other}'; expected VERTEX_SE3:QUAT, EDGE_SE3:QUAT, VERTEX_SE2, EDGE_SE2 or FIX"
                 ),
-            )),
+                ))
+            }
         }
+    }
+    if !not_pd.is_empty() {
+        let shown: Vec<String> =
+            not_pd.iter().take(5).map(|(l, e)| format!("line {l} (smallest eigenvalue {e:.3e})")).collect();
+        return Err(G2oError::Invalid {
+            path: path.to_path_buf(),
+            message: format!(
+                "{} edges have information matrices that are not positive definite: {}{}; pass --project-information \
+                 (NonPositiveDefinite::Project) to replace them by the nearest positive-definite matrices",
+                not_pd.len(),
+                shown.join(", "),
+                if not_pd.len() > 5 { ", ..." } else { "" }
+            ),
+        });
     }
     let is_3d = !(v3.is_empty() && e3.is_empty());
     if is_3d && !(v2.is_empty() && e2.is_empty()) {
@@ -302,12 +319,24 @@ fn quaternion(x: f64, y: f64, z: f64, w: f64) -> Result<SO3, String> {
     Ok(SO3::from_quaternion(UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z))))
 }
 
-fn noise_from_information(info: &DMatrix<f64>, policy: NonPositiveDefinite) -> Result<(NoiseModel, bool), String> {
-    match policy {
-        NonPositiveDefinite::Error => NoiseModel::from_information(info).map(|m| (m, false)).map_err(|e| {
-            format!("{e}; pass --project-information (NonPositiveDefinite::Project) to replace such matrices by the nearest positive-definite one")
-        }),
-        NonPositiveDefinite::Project => NoiseModel::from_information_projected(info, 1e-9).map_err(|e| e.to_string()),
+/// The noise model of an edge. Returns `Ok((model, projected))`; an information matrix that is
+/// not positive definite is projected (and `Err(min_eigenvalue)` reported alongside in the
+/// error policy so that the reader can count every such edge before failing).
+fn noise_from_information(
+    info: &DMatrix<f64>,
+    policy: NonPositiveDefinite,
+    not_pd: &mut Vec<(usize, f64)>,
+    line: usize,
+) -> Result<(NoiseModel, bool), String> {
+    match NoiseModel::from_information(info) {
+        Ok(m) => Ok((m, false)),
+        Err(NoiseError::NotPositiveDefinite { min_eigenvalue }) => {
+            if policy == NonPositiveDefinite::Error {
+                not_pd.push((line, min_eigenvalue));
+            }
+            NoiseModel::from_information_projected(info, 1e-9).map_err(|e| e.to_string())
+        }
+        Err(e) => Err(e.to_string()),
     }
 }
 

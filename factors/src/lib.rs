@@ -13,6 +13,7 @@
 
 pub mod between_se2;
 pub mod between_se3;
+pub mod chordal_initialization;
 pub mod g2o;
 pub mod prior_se2;
 pub mod prior_se3;

@@ -76,7 +76,9 @@ pub struct SolverOptions {
     pub absolute_cost_tolerance: f64,
     /// LM: initial damping `μ` (relative to `diag(H)`).
     pub initial_damping: f64,
-    /// LM: the smallest factor by which a very successful step lowers `μ` (Nielsen: 1/3).
+    /// LM: the smallest factor by which a very successful step lowers `μ` (Nielsen's rule
+    /// `max(1/3, 1 − (2ϱ − 1)³)` uses 1/3; 0.1 reaches Gauss-Newton's quadratic convergence
+    /// sooner on pose graphs, while rejected steps still raise `μ` as usual).
     pub min_damping_decrease: f64,
     /// LM: give up when `μ` exceeds this.
     pub max_damping: f64,
@@ -99,8 +101,8 @@ impl Default for SolverOptions {
             gradient_tolerance: 1e-10,
             step_tolerance: 1e-10,
             absolute_cost_tolerance: 0.0,
-            initial_damping: std::env::var("RIGCAL_MU0").ok().and_then(|v| v.parse().ok()).unwrap_or(1e-5),
-            min_damping_decrease: std::env::var("RIGCAL_MDD").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0 / 3.0),
+            initial_damping: 1e-8,
+            min_damping_decrease: 0.1,
             max_damping: 1e32,
             min_diagonal: 1e-6,
             initial_trust_radius: 1.0,
