@@ -3,7 +3,7 @@
 //! The fill-reducing ordering is computed on the *block* graph (approximate minimum degree,
 //! faer's AMD, on `B` blocks instead of `n` scalars, as Ceres does) and expanded to a scalar
 //! permutation that keeps each block's scalars together. faer's symbolic factorization then
-//! picks a simplicial or supernodal numeric factorization from the flop count. Every
+//! uses the supernodal numeric factorization for block problems (see [`supernodal_policy`]). Every
 //! iteration only refills the values: the pattern, the permutation, the symbolic structure,
 //! the factor's value buffer and the scratch memory are allocated here, once.
 
@@ -42,7 +42,10 @@ impl SparseCholesky {
             pattern,
             Side::Upper,
             SymmetricOrdering::Custom(perm_ref),
-            CholeskySymbolicParams::default(),
+            CholeskySymbolicParams {
+                supernodal_flop_ratio_threshold: supernodal_policy(structure),
+                ..Default::default()
+            },
         )
         .map_err(|e| EngineError::Linear(format!("symbolic Cholesky: {e:?}")))?;
         let par = if threads <= 1 { Par::Seq } else { Par::rayon(threads) };
@@ -108,6 +111,18 @@ impl SparseCholesky {
         let mut mem = MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(k, self.par));
         let mat = MatMut::from_column_major_slice_mut(rhs, n, k);
         llt.solve_in_place_with_conj(Conj::No, mat, self.par, MemStack::new(&mut mem));
+    }
+}
+
+/// Supernodal factorization for block problems of some size (blocks of 3 or more scalars
+/// form dense supernodes that faer factorizes with dense kernels; measured 2x faster than the
+/// simplicial factorization on parking-garage), faer's flop-ratio heuristic otherwise.
+fn supernodal_policy(s: &BlockStructure) -> faer::sparse::linalg::SupernodalThreshold {
+    let blocks = s.block_dims.len().max(1);
+    if s.n >= 300 && s.n >= 3 * blocks {
+        faer::sparse::linalg::SupernodalThreshold::FORCE_SUPERNODAL
+    } else {
+        faer::sparse::linalg::SupernodalThreshold::AUTO
     }
 }
 

@@ -9,7 +9,7 @@
 use crate::graph::FactorGraph;
 use crate::linear::structure::{BlockStructure, FactorSlots};
 use crate::variable::Variable;
-use nalgebra::{DMatrixView, DMatrixViewMut, DVectorView, DVectorViewMut};
+use nalgebra::DMatrixViewMut;
 use rayon::prelude::*;
 use smallvec::SmallVec;
 
@@ -107,17 +107,28 @@ impl Linearization {
                 Some(k) => 0.5 * k.correct(&mut w.residual, Some(DMatrixViewMut::from_slice(&mut w.jacobian, m, nf))),
                 None => 0.5 * w.residual.iter().map(|x| x * x).sum::<f64>(),
             };
-            let jac = DMatrixView::from_slice(&w.jacobian, m, nf);
-            let r = DVectorView::from_slice(&w.residual, m);
-            DVectorViewMut::from_slice(&mut w.grad, nf).gemv_tr(1.0, &jac, &r, 0.0);
+            // g = J̃ᵀ r̃ and the pair products J̃_aᵀ J̃_b, as plain loops over the column-major
+            // buffer (the blocks are tiny; a general GEMM's dispatch would dominate).
+            let jac = &w.jacobian;
+            for (c, g) in w.grad.iter_mut().enumerate() {
+                let col = &jac[c * m..(c + 1) * m];
+                *g = col.iter().zip(&w.residual).map(|(a, b)| a * b).sum();
+            }
             let mut off = 0;
             for p in &s.pairs {
                 let (la, lb) = (p.local_row as usize, p.local_col as usize);
                 let (ca, cb) = (s.jac_cols[la], s.jac_cols[lb]);
                 let da = refs[la].dim();
                 let db = refs[lb].dim();
-                let mut out = DMatrixViewMut::from_slice(&mut w.blocks[off..off + da * db], da, db);
-                out.gemm_tr(1.0, &jac.columns(ca, da), &jac.columns(cb, db), 0.0);
+                let out = &mut w.blocks[off..off + da * db];
+                for c in 0..db {
+                    let colb = &jac[(cb + c) * m..(cb + c + 1) * m];
+                    let rows = if p.diagonal { c + 1 } else { da };
+                    for r in 0..rows {
+                        let cola = &jac[(ca + r) * m..(ca + r + 1) * m];
+                        out[c * da + r] = cola.iter().zip(colb).map(|(a, b)| a * b).sum();
+                    }
+                }
                 off += da * db;
             }
         });
