@@ -32,12 +32,12 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 pub enum G2oError {
     /// The file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The I/O error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// A line is malformed.
     #[error("{path}:{line}: {message}")]
@@ -88,7 +88,7 @@ pub struct G2oGraph {
 
 /// Reads a g2o file.
 pub fn read(path: &Path, policy: NonPositiveDefinite) -> Result<G2oGraph, G2oError> {
-    let text = std::fs::read_to_string(path).map_err(|source| G2oError::Io { path: path.to_path_buf(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|error| G2oError::Io { path: path.to_path_buf(), error })?;
     parse(&text, path, policy)
 }
 
@@ -112,6 +112,7 @@ pub fn parse(text: &str, path: &Path, policy: NonPositiveDefinite) -> Result<G2o
     let mut e3: Vec<(Edge3, NoiseModel)> = Vec::new();
     let mut e2: Vec<(Edge2, NoiseModel)> = Vec::new();
     let mut fixed = Vec::new();
+    let mut edge_lines: Vec<usize> = Vec::new();
     let mut projected = 0;
     let mut not_pd: Vec<(usize, f64)> = Vec::new();
     for (ln, raw) in text.lines().enumerate() {
@@ -171,6 +172,7 @@ pub fn parse(text: &str, path: &Path, policy: NonPositiveDefinite) -> Result<G2o
                     return Err(err(line, format!("{tag}: edge from vertex {} to itself", edge.i)));
                 }
                 e3.push((edge, noise));
+                edge_lines.push(line);
             }
             "VERTEX_SE2" => {
                 let n = nums(4, "id x y theta")?;
@@ -188,6 +190,7 @@ pub fn parse(text: &str, path: &Path, policy: NonPositiveDefinite) -> Result<G2o
                     return Err(err(line, format!("{tag}: edge from vertex {} to itself", edge.i)));
                 }
                 e2.push((edge, noise));
+                edge_lines.push(line);
             }
             "FIX" => {
                 if rest.is_empty() {
@@ -280,12 +283,13 @@ pub fn parse(text: &str, path: &Path, policy: NonPositiveDefinite) -> Result<G2o
             graph.add(BetweenSE2::new(Key(e.i), Key(e.j), e.z, noise));
         }
     }
-    for f in graph.factors() {
+    for (f, line) in graph.factors().iter().zip(&edge_lines) {
         for k in f.keys() {
             if !values.contains(*k) {
-                return Err(G2oError::Invalid {
+                return Err(G2oError::Parse {
                     path: path.to_path_buf(),
-                    message: format!("an edge refers to vertex {k}, which is not defined"),
+                    line: *line,
+                    message: format!("edge refers to vertex {k}, which is not defined by a VERTEX line"),
                 });
             }
         }

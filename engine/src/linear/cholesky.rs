@@ -48,7 +48,11 @@ impl SparseCholesky {
             },
         )
         .map_err(|e| EngineError::Linear(format!("symbolic Cholesky: {e:?}")))?;
-        let par = if threads <= 1 { Par::Seq } else { Par::rayon(threads) };
+        // The numeric factorization stays sequential whatever `threads` is: faer's parallel
+        // supernodal kernels sum in a different order, and results must be bit-identical for
+        // any thread count. (Linearization, the other half of an iteration, is parallel.)
+        let _ = threads;
+        let par = Par::Seq;
         let factor_mem = MemBuffer::try_new(symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()))
             .map_err(|_| EngineError::Linear("out of memory for the factorization workspace".into()))?;
         let solve_mem = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, par))
