@@ -47,6 +47,10 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 
 BEGIN_MARKER = "<!-- posegraph-vs-gtsam:begin -->"
 END_MARKER = "<!-- posegraph-vs-gtsam:end -->"
+# rigcal's start: "none" = the file's values, the same start as GTSAM (default); "auto" =
+# rigcal's default (chordal initialization of 3D graphs when it lowers the cost). Each mode has
+# its own section in BENCHMARKS.md (markers suffixed with "-init-auto" for "auto").
+RIGCAL_INIT = "none"
 
 BENCHMARKS_HEADER = """# rigcal benchmarks
 
@@ -228,7 +232,8 @@ def parse_rigcal_json(stdout: str) -> dict:
 
 
 def run_rigcal(binary: Path, dataset: Path, threads: int, timeout: float) -> RigcalRun:
-    cmd = [str(binary), "solve", str(dataset), "--solver", "lm", "--threads", str(threads), "--json"]
+    cmd = [str(binary), "solve", str(dataset), "--solver", "lm", "--threads", str(threads), "--init", RIGCAL_INIT,
+           "--json"]
     pr = run_measured(cmd, timeout)
     if pr.failure():
         return RigcalRun(error=pr.failure(), max_rss_kib=pr.max_rss_kib)
@@ -513,7 +518,9 @@ def render_section(results: list[DatasetResult], meta: dict) -> str:
         return f"{v:.1f} MiB" if isinstance(v, float) else str(v)
 
     lines = [
-        "## Pose graphs: rigcal LM vs GTSAM LM",
+        "## Pose graphs: rigcal LM vs GTSAM LM"
+        + (" (same start: the file's values)" if RIGCAL_INIT == "none"
+           else " (rigcal's default start: chordal initialization of 3D graphs, its time included)"),
         "",
         f"Generated {meta['date']} by (from {meta['cwd']}):",
         "",
@@ -528,7 +535,7 @@ def render_section(results: list[DatasetResult], meta: dict) -> str:
         f"* Time: median of {meta['reps']} run{'s' if meta['reps'] != 1 else ''}, solve only — GTSAM `optimize()` of "
         "`LevenbergMarquardtOptimizer` with default parameters (graph built and a prior on the first "
         "pose at its initial value, variances 1e-6; all reps in one process) vs rigcal's "
-        "`solve_seconds` (`solve FILE --solver lm --threads T --json`, every run its own process, "
+        f"`solve_seconds` (`solve FILE --solver lm --threads T --init {RIGCAL_INIT} --json`, every run its own process, "
         "parsing excluded). Runs are sequential, per dataset GTSAM first, then rigcal alternating "
         "1 and 2 threads. Ratio < 1 means rigcal is faster.",
         "* chi2 = 2 × cost, cost = 0.5·Σ‖whitened residual‖² (= GTSAM `graph.error`, which "
@@ -625,6 +632,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--timeout", type=float, default=1800.0, help="seconds per subprocess before it is killed (default: 1800)")
     ap.add_argument("--out", default=None,
                     help="Markdown file to update (default: BENCHMARKS.md in the repository root)")
+    ap.add_argument("--init", choices=["none", "auto", "chordal"], default="none",
+                    help="rigcal's start: none = the file's values as GTSAM (default); auto = rigcal's default")
     ap.add_argument("--dry-run", action="store_true", help="print the section, write nothing")
     args = ap.parse_args(argv)
     if args.reps < 1:
@@ -635,6 +644,11 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     args.gtsam_script = (Path(args.gtsam_script).absolute() if args.gtsam_script
                          else repo_path(DEFAULT_GTSAM_SCRIPT))
     args.out = Path(args.out).absolute() if args.out else REPO_ROOT / "BENCHMARKS.md"
+    global RIGCAL_INIT, BEGIN_MARKER, END_MARKER
+    RIGCAL_INIT = args.init
+    if args.init != "none":
+        BEGIN_MARKER = f"<!-- posegraph-vs-gtsam-init-{args.init}:begin -->"
+        END_MARKER = f"<!-- posegraph-vs-gtsam-init-{args.init}:end -->"
     return args
 
 
