@@ -91,3 +91,20 @@ pub fn variable_as<'a, T: Variable>(vars: &[&'a dyn Variable], index: usize) -> 
         found: format!("{:?}", vars[index]).chars().take(40).collect(),
     })
 }
+
+/// Whitens an unwhitened residual of `factor` in place and returns its cost
+/// `0.5 ρ(‖W r‖²)` (`0.5 ‖W r‖²` without a robust kernel); `+∞` if it is not finite. The one
+/// definition of a factor's cost, used by every evaluation of the objective.
+pub fn whitened_cost(factor: &dyn Factor, residual: &mut [f64]) -> f64 {
+    factor.noise_model().whiten(residual);
+    let s: f64 = residual.iter().map(|x| x * x).sum();
+    let c = match factor.robust_kernel() {
+        Some(k) => 0.5 * k.evaluate(s)[0],
+        None => 0.5 * s,
+    };
+    if c.is_finite() {
+        c
+    } else {
+        f64::INFINITY
+    }
+}

@@ -66,12 +66,7 @@ impl FactorGraph {
             if f.evaluate(&vars, &mut r, None).is_err() {
                 return Ok(f64::INFINITY);
             }
-            f.noise_model().whiten(&mut r);
-            let s: f64 = r.iter().map(|x| x * x).sum();
-            total += match f.robust_kernel() {
-                Some(k) => 0.5 * k.evaluate(s)[0],
-                None => 0.5 * s,
-            };
+            total += crate::factor::whitened_cost(f.as_ref(), &mut r);
         }
         Ok(if total.is_finite() { total } else { f64::INFINITY })
     }

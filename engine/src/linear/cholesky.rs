@@ -32,8 +32,8 @@ pub struct SparseCholesky {
 }
 
 impl SparseCholesky {
-    /// Symbolic analysis of the pattern of `structure`, for `threads` threads (1 = sequential).
-    pub fn new(structure: &BlockStructure, threads: usize) -> Result<Self, EngineError> {
+    /// Symbolic analysis of the pattern of `structure`.
+    pub fn new(structure: &BlockStructure) -> Result<Self, EngineError> {
         let n = structure.n;
         let (perm, perm_inv) = block_amd_permutation(structure)?;
         let pattern = SymbolicSparseColMatRef::new_checked(n, n, &structure.col_ptr, None, &structure.row_idx);
@@ -48,10 +48,9 @@ impl SparseCholesky {
             },
         )
         .map_err(|e| EngineError::Linear(format!("symbolic Cholesky: {e:?}")))?;
-        // The numeric factorization stays sequential whatever `threads` is: faer's parallel
+        // The numeric factorization is sequential whatever the thread count: faer's parallel
         // supernodal kernels sum in a different order, and results must be bit-identical for
         // any thread count. (Linearization, the other half of an iteration, is parallel.)
-        let _ = threads;
         let par = Par::Seq;
         let factor_mem = MemBuffer::try_new(symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()))
             .map_err(|_| EngineError::Linear("out of memory for the factorization workspace".into()))?;

@@ -12,14 +12,15 @@
 use super::{dot, max_abs, norm, Optimizer, Termination};
 use crate::error::EngineError;
 
-pub(super) fn run(opt: &mut Optimizer<'_>, _initial_cost: f64) -> Result<(Termination, f64), EngineError> {
+pub(super) fn run(opt: &mut Optimizer<'_>, initial_cost: f64) -> Result<(Termination, f64), EngineError> {
     let n = opt.structure.n;
-    let mut cost = opt.linearize();
+    let mut cost = initial_cost;
     let mut radius = opt.options.initial_trust_radius;
     let mut gn = vec![0.0; n];
     let mut hg = vec![0.0; n];
     let mut hd = vec![0.0; n];
     let mut step = vec![0.0; n];
+    let mut g = vec![0.0; n];
     if cost <= opt.options.absolute_cost_tolerance {
         return Ok((Termination::CostTolerance, cost));
     }
@@ -42,7 +43,7 @@ pub(super) fn run(opt: &mut Optimizer<'_>, _initial_cost: f64) -> Result<(Termin
             }
         }
         opt.solve_step(&mut gn);
-        let g = opt.lin.gradient.clone();
+        g.copy_from_slice(&opt.lin.gradient);
         opt.lin.hessian_times(&opt.structure, &g, &mut hg);
         let gg = dot(&g, &g);
         let ghg = dot(&g, &hg);

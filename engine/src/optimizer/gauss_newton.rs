@@ -7,9 +7,9 @@
 use super::{max_abs, norm, Optimizer, Termination};
 use crate::error::EngineError;
 
-pub(super) fn run(opt: &mut Optimizer<'_>, _initial_cost: f64) -> Result<(Termination, f64), EngineError> {
+pub(super) fn run(opt: &mut Optimizer<'_>, initial_cost: f64) -> Result<(Termination, f64), EngineError> {
     let n = opt.structure.n;
-    let mut cost = opt.linearize();
+    let mut cost = initial_cost;
     let mut delta = vec![0.0; n];
     if cost <= opt.options.absolute_cost_tolerance {
         return Ok((Termination::CostTolerance, cost));

@@ -12,8 +12,7 @@ use crate::error::EngineError;
 
 pub(super) fn run(opt: &mut Optimizer<'_>, initial_cost: f64) -> Result<(Termination, f64), EngineError> {
     let n = opt.structure.n;
-    let mut cost = opt.linearize();
-    debug_assert!((cost - initial_cost).abs() <= 1e-9 * initial_cost.abs().max(1.0) || !cost.is_finite());
+    let mut cost = initial_cost;
     let mut mu = opt.options.initial_damping;
     let mut nu = 2.0;
     let mut delta = vec![0.0; n];

@@ -6,6 +6,7 @@
 //! its products into its own buffers in parallel; the buffers are then added into `H` and `g` in
 //! factor order by one thread, so the sums are the same for any number of threads.
 
+use crate::factor::whitened_cost;
 use crate::graph::FactorGraph;
 use crate::linear::structure::{BlockStructure, FactorSlots};
 use crate::variable::Variable;
@@ -203,6 +204,11 @@ impl Linearization {
         }
     }
 
+    /// The first factor whose last linearization was not finite.
+    pub fn first_non_finite(&self) -> Option<usize> {
+        self.work.iter().position(|w| !w.cost.is_finite())
+    }
+
     /// The cost of every factor at `vars` (`+∞` where undefined), residuals only.
     pub fn costs(&self, graph: &FactorGraph, vars: &[Box<dyn Variable>]) -> Vec<f64> {
         (0..graph.len())
@@ -215,17 +221,7 @@ impl Linearization {
                 if f.evaluate(&refs, &mut r, None).is_err() {
                     return f64::INFINITY;
                 }
-                f.noise_model().whiten(&mut r);
-                let s: f64 = r.iter().map(|x| x * x).sum();
-                let c = match f.robust_kernel() {
-                    Some(k) => 0.5 * k.evaluate(s)[0],
-                    None => 0.5 * s,
-                };
-                if c.is_finite() {
-                    c
-                } else {
-                    f64::INFINITY
-                }
+                whitened_cost(f, &mut r)
             })
             .collect()
     }

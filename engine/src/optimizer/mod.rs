@@ -1,6 +1,9 @@
 //! Minimizers of `F(x) = 0.5 Σ_f ρ_f(‖W_f r_f(x)‖²)`: Levenberg-Marquardt, Gauss-Newton and
 //! Powell's dogleg, on one shared linearization machinery.
 //!
+//! The minimizers receive the cost of the linearization [`Optimizer::run`] made at the start
+//! and relinearize only after an accepted step.
+//!
 //! Every iteration linearizes all factors at `x` (in parallel; each factor writes its own
 //! buffers, which are then added into `H = Σ J̃ᵀ J̃` and `g = Σ J̃ᵀ r̃` in factor order, so the
 //! result is bit-identical for any thread count), then the chosen method computes a step `δ`
@@ -313,7 +316,7 @@ impl<'g> Optimizer<'g> {
             .num_threads(threads)
             .build()
             .map_err(|e| EngineError::Linear(format!("thread pool: {e}")))?;
-        let cholesky = SparseCholesky::new(&structure, threads)?;
+        let cholesky = SparseCholesky::new(&structure)?;
         let lin = Linearization::new(graph, factor_vars, slots, &structure);
         let fixed_count = var_block.iter().filter(|b| b.is_none()).count();
         let summary = Summary {
@@ -368,7 +371,15 @@ impl<'g> Optimizer<'g> {
 
     /// Runs the configured minimizer from the current values.
     pub fn run(&mut self) -> Result<&Summary, EngineError> {
-        let cost = self.cost_at_current()?;
+        // The first linearization also gives the initial cost: no separate evaluation.
+        let cost = self.linearize();
+        if !cost.is_finite() {
+            let factor = self.lin.first_non_finite().unwrap_or(0);
+            return Err(EngineError::NonFiniteInitialCost {
+                factor,
+                type_name: self.graph.factors()[factor].type_name().to_string(),
+            });
+        }
         self.summary.initial_cost = cost;
         let (termination, final_cost) = match self.options.solver {
             SolverKind::LevenbergMarquardt => levenberg_marquardt::run(self, cost)?,
