@@ -24,6 +24,9 @@ pub enum EngineError {
         /// What was wrong.
         message: String,
     },
+    /// Values given for a problem lack one of its variables, or give it another type.
+    #[error("variable {0} has no value of the problem's type")]
+    MissingValue(Key),
     /// A key was listed as fixed but has no value.
     #[error("fixed variable {0} has no value")]
     UnknownFixedKey(Key),

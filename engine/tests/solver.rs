@@ -349,3 +349,21 @@ fn lm_stops_at_its_iteration_limit_and_says_so() {
     assert!(s.final_cost < s.initial_cost);
     let _ = Vector3::<f64>::zeros();
 }
+
+#[test]
+fn set_values_re_solves_with_the_same_structure_as_a_fresh_problem() {
+    let (g, v, _) = pose_graph(9, 25);
+    let (_, w, _) = pose_graph(10, 25);
+    let mut reused = Optimizer::new(&g, &v, &[Key(0)], SolverOptions::default()).unwrap();
+    reused.run().unwrap();
+    reused.set_values(&w).unwrap();
+    let a = reused.run().unwrap().clone();
+    let mut fresh = Optimizer::new(&g, &w, &[Key(0)], SolverOptions::default()).unwrap();
+    let b = fresh.run().unwrap().clone();
+    assert_eq!(a.initial_cost.to_bits(), b.initial_cost.to_bits());
+    assert_eq!(a.final_cost.to_bits(), b.final_cost.to_bits());
+    assert_eq!(a.iterations, b.iterations, "counters restart with each run");
+    let mut bad = Values::new();
+    bad.insert(Key(0), VectorVariable::scalar(1.0)).unwrap();
+    assert!(matches!(reused.set_values(&bad), Err(EngineError::MissingValue(Key(0)))));
+}

@@ -10,8 +10,9 @@
 //!
 //! The problem separates by rows: row `r` of `R_j − R_i Z` involves only row `r` of `R_i` and
 //! `R_j`, so with `x = R[r,:]ᵀ` the residual is `x_j − Zᵀ x_i` ([`ChordalRotationFactor`]) and the
-//! three rows are three independent copies of one 3n-dimensional linear system (cheaper than
-//! the coupled 9n system by the cube of the block size). Each solution is
+//! three rows are one 3n-dimensional linear system solved for three sets of fixed values
+//! (cheaper than the coupled 9n system by the cube of the block size; the structure and
+//! symbolic factorization are built once, [`Optimizer::set_values`]). Each solution is
 //! projected to the nearest rotation (SVD). With the rotations fixed, translations solve the
 //! linear problem `t_j − t_i − R_i t_ij = 0` ([`TranslationFactor`]), weighted by the
 //! translation block of each edge's information. Both stages are one Gauss-Newton step on the
@@ -128,33 +129,25 @@ impl Factor for TranslationFactor {
 /// Other factor types are ignored. Returns the new values (same keys as `values`).
 pub fn chordal_initialization(graph: &FactorGraph, values: &Values, fixed: &[Key]) -> Result<Values, EngineError> {
     let edges: Vec<&BetweenSE3> = graph.factors().iter().filter_map(|f| factor_as::<BetweenSE3>(f.as_ref())).collect();
-    // Stage 1: relaxed rotations, one 3-vector variable per pose and row: key 3p + r.
+    // Stage 1: relaxed rotations. The three rows share one linear system (one 3-vector
+    // variable per pose), solved three times with the same structure and symbolic analysis.
     let poses: Vec<(Key, SE3)> =
         values.iter().filter_map(|(k, v)| rigcal_engine::downcast::<SE3>(v).map(|p| (k, *p))).collect();
-    let index: std::collections::HashMap<Key, u64> =
-        poses.iter().enumerate().map(|(p, (k, _))| (*k, p as u64)).collect();
-    let row_key = |k: Key, r: u64| Key(3 * index[&k] + r);
+    let row_values = |r: usize| -> Result<Values, EngineError> {
+        let mut v = Values::new();
+        for (k, p) in &poses {
+            let m = p.rotation.matrix();
+            v.insert(*k, VectorVariable::from_slice(&[m[(r, 0)], m[(r, 1)], m[(r, 2)]]))?;
+        }
+        Ok(v)
+    };
     let mut rot_graph = FactorGraph::new();
-    let mut rot_values = Values::new();
-    for (k, p) in &poses {
-        let m = p.rotation.matrix();
-        for r in 0..3 {
-            rot_values.insert(row_key(*k, r as u64), VectorVariable::from_slice(&[m[(r, 0)], m[(r, 1)], m[(r, 2)]]))?;
-        }
-    }
-    let mut rot_fixed = Vec::new();
-    for k in fixed {
-        if index.contains_key(k) {
-            rot_fixed.extend((0..3).map(|r| row_key(*k, r)));
-        }
-    }
     for e in &edges {
         let (i, j) = (e.keys()[0], e.keys()[1]);
-        if !(index.contains_key(&i) && index.contains_key(&j)) {
+        if values.get::<SE3>(i).is_none() || values.get::<SE3>(j).is_none() {
             continue;
         }
-        let info = e.noise_model().information();
-        let w = rotation_weight(&info);
+        let w = rotation_weight(&e.noise_model().information());
         let z = e.measured.rotation.matrix();
         let mut rotation = [0.0; 9];
         for r in 0..3 {
@@ -163,22 +156,21 @@ pub fn chordal_initialization(graph: &FactorGraph, values: &Values, fixed: &[Key
             }
         }
         let noise = NoiseModel::isotropic(3, 1.0 / w.sqrt()).map_err(|e| EngineError::Linear(e.to_string()))?;
-        for r in 0..3 {
-            rot_graph.add(ChordalRotationFactor {
-                keys: [row_key(i, r), row_key(j, r)],
-                rotation,
-                noise: noise.clone(),
-            });
-        }
+        rot_graph.add(ChordalRotationFactor { keys: [i, j], rotation, noise });
     }
+    let rot_fixed: Vec<Key> = fixed.iter().copied().filter(|k| values.get::<SE3>(*k).is_some()).collect();
     let linear = SolverOptions { solver: SolverKind::GaussNewton, max_iterations: 1, ..SolverOptions::default() };
-    let mut opt = Optimizer::new(&rot_graph, &rot_values, &rot_fixed, linear.clone())?;
-    opt.run()?;
-    let relaxed = opt.values();
+    let mut opt = Optimizer::new(&rot_graph, &row_values(0)?, &rot_fixed, linear.clone())?;
+    let mut rows = Vec::with_capacity(3);
+    for r in 0..3 {
+        opt.set_values(&row_values(r)?)?;
+        opt.run()?;
+        rows.push(opt.values());
+    }
     let rotation_of = |k: Key| -> Option<SO3> {
         let mut m = Matrix3::zeros();
-        for r in 0..3 {
-            let x = relaxed.get::<VectorVariable>(Key(3 * index.get(&k)? + r as u64))?;
+        for (r, row) in rows.iter().enumerate() {
+            let x = row.get::<VectorVariable>(k)?;
             for c in 0..3 {
                 m[(r, c)] = x.0[c];
             }

@@ -369,8 +369,29 @@ impl<'g> Optimizer<'g> {
         self.interrupt = Some(f);
     }
 
-    /// Runs the configured minimizer from the current values.
+    /// Replaces the current values of the problem's variables by those in `values` (same
+    /// keys and types; keys of `values` the problem does not use are ignored), keeping the
+    /// structure and the symbolic factorization: a problem with the same factors is re-solved
+    /// from another point, or a linear problem with other constants, at no setup cost.
+    pub fn set_values(&mut self, values: &Values) -> Result<(), EngineError> {
+        for (k, x) in self.keys.iter().zip(self.vars.iter_mut()) {
+            let v = values.get_dyn(*k).ok_or(EngineError::MissingValue(*k))?;
+            if !x.assign(v) {
+                return Err(EngineError::MissingValue(*k));
+            }
+        }
+        Ok(())
+    }
+
+    /// Runs the configured minimizer from the current values. Counters and times of the
+    /// summary are those of this run (setup time excepted).
     pub fn run(&mut self) -> Result<&Summary, EngineError> {
+        let s = &mut self.summary;
+        (s.iterations, s.linear_solves) = (0, 0);
+        (s.linearize_seconds, s.evaluate_seconds, s.factorize_seconds, s.solve_seconds) = (0.0, 0.0, 0.0, 0.0);
+        s.log.clear();
+        let setup = std::time::Duration::from_secs_f64(s.setup_seconds);
+        self.started = Instant::now().checked_sub(setup).unwrap_or_else(Instant::now);
         // The first linearization also gives the initial cost: no separate evaluation.
         let cost = self.linearize();
         if !cost.is_finite() {
