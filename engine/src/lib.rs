@@ -43,4 +43,4 @@ pub use optimizer::{Optimizer, SolverKind, SolverOptions, Summary, Termination};
 pub use prior::VariablePrior;
 pub use robust::RobustKernel;
 pub use values::Values;
-pub use variable::{downcast, Variable, VectorVariable};
+pub use variable::{downcast, Point3, Variable, VectorVariable};

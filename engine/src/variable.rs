@@ -190,6 +190,38 @@ impl Variable for VectorVariable {
     common_methods!();
 }
 
+/// A point of R^3 (landmarks, positions): the fixed-size, allocation-free counterpart of a
+/// 3-dimensional [`VectorVariable`]; retraction `p ⊕ δ = p + δ`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct Point3(pub Vector3<f64>);
+
+impl Point3 {
+    /// A point from its coordinates.
+    pub fn new(x: f64, y: f64, z: f64) -> Self {
+        Point3(Vector3::new(x, y, z))
+    }
+}
+
+#[typetag::serde(name = "Point3")]
+impl Variable for Point3 {
+    fn dim(&self) -> usize {
+        3
+    }
+    fn retract(&mut self, delta: &[f64]) {
+        self.0 += Vector3::new(delta[0], delta[1], delta[2]);
+    }
+    fn local(&self, other: &dyn Variable, out: &mut [f64]) -> bool {
+        let Some(o) = downcast::<Point3>(other) else { return false };
+        out[..3].copy_from_slice((o.0 - self.0).as_slice());
+        true
+    }
+    fn is_finite(&self) -> bool {
+        self.0.iter().all(|c| c.is_finite())
+    }
+    common_methods!();
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -215,6 +247,7 @@ mod tests {
         check_retract_local(&Sim3::identity(), &d7);
         check_retract_local(&SE2::new(0.3, nalgebra::Vector2::new(1.0, 2.0)), &d3);
         check_retract_local(&VectorVariable::from_slice(&[1.0, 2.0, 3.0]), &d3);
+        check_retract_local(&Point3::new(1.0, 2.0, 3.0), &d3);
     }
 
     #[test]
