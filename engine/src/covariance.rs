@@ -57,7 +57,7 @@ impl Optimizer<'_> {
         for (j, &c) in cols.iter().enumerate() {
             rhs[j * n + c] = 1.0;
         }
-        self.cholesky.solve_many_in_place(&mut rhs, k);
+        self.linear.solve_many_in_place(&mut rhs, k);
         let mut m: DMatrix<f64> = DMatrix::zeros(k, k);
         for j in 0..k {
             for (i, &c) in cols.iter().enumerate() {

@@ -38,6 +38,7 @@ pub use factor::{Factor, FactorError};
 pub use graph::FactorGraph;
 pub use key::Key;
 pub use lie::{Sim3, SE2, SE3, SO3};
+pub use linear::solver::LinearSolverKind;
 pub use noise::{NoiseError, NoiseModel};
 pub use optimizer::{Optimizer, SolverKind, SolverOptions, Summary, Termination};
 pub use prior::VariablePrior;

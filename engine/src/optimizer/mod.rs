@@ -27,7 +27,7 @@ mod linearization;
 use crate::error::EngineError;
 use crate::graph::FactorGraph;
 use crate::key::Key;
-use crate::linear::cholesky::SparseCholesky;
+use crate::linear::solver::{LinearSolver, LinearSolverKind};
 use crate::linear::structure::BlockStructure;
 use crate::values::Values;
 use crate::variable::Variable;
@@ -67,6 +67,8 @@ impl std::str::FromStr for SolverKind {
 pub struct SolverOptions {
     /// The minimizer.
     pub solver: SolverKind,
+    /// The linear solver of each step (Schur complement for bundle adjustment under `auto`).
+    pub linear_solver: LinearSolverKind,
     /// Maximum number of iterations (accepted or final steps).
     pub max_iterations: usize,
     /// Stop when an accepted step lowers the cost by less than this fraction.
@@ -99,6 +101,7 @@ impl Default for SolverOptions {
     fn default() -> Self {
         Self {
             solver: SolverKind::LevenbergMarquardt,
+            linear_solver: LinearSolverKind::Auto,
             max_iterations: 100,
             function_tolerance: 1e-6,
             gradient_tolerance: 1e-10,
@@ -192,6 +195,12 @@ pub struct Summary {
     pub factors: usize,
     /// Scalar dimension of the normal equations.
     pub dimension: usize,
+    /// The linear solver used.
+    pub linear_solver: LinearSolverKind,
+    /// Dimension of the system factorized (the reduced camera system under Schur).
+    pub factorized_dimension: usize,
+    /// Number of landmark blocks eliminated by the Schur complement (0 without).
+    pub eliminated_blocks: usize,
     /// Non-zeros of the upper triangle of `H`.
     pub hessian_nnz: usize,
     /// Non-zeros of the Cholesky factor.
@@ -228,7 +237,7 @@ pub struct Optimizer<'g> {
     fixed_count: usize,
     lin: Linearization,
     pub(crate) structure: BlockStructure,
-    pub(crate) cholesky: SparseCholesky,
+    pub(crate) linear: LinearSolver,
     pool: rayon::ThreadPool,
     threads: usize,
     summary: Summary,
@@ -316,7 +325,39 @@ impl<'g> Optimizer<'g> {
             .num_threads(threads)
             .build()
             .map_err(|e| EngineError::Linear(format!("thread pool: {e}")))?;
-        let cholesky = SparseCholesky::new(&structure)?;
+        // Landmark blocks a Schur complement may eliminate: free Point3 variables, greedily,
+        // such that no factor couples two of them.
+        let mut eliminable = vec![false; structure.block_dims.len()];
+        if options.linear_solver != LinearSolverKind::SparseCholesky {
+            let mut dropped = vec![false; structure.block_dims.len()];
+            for (vi, v) in vars.iter().enumerate() {
+                let Some(b) = var_block[vi] else { continue };
+                if crate::variable::downcast::<crate::variable::Point3>(v.as_ref()).is_some() {
+                    eliminable[b as usize] = true;
+                }
+            }
+            for blocks in &factor_blocks {
+                let mut seen = false;
+                for b in blocks.iter().flatten() {
+                    if eliminable[*b as usize] && !dropped[*b as usize] {
+                        if seen {
+                            dropped[*b as usize] = true;
+                        }
+                        seen = true;
+                    }
+                }
+            }
+            // A landmark dropped to another keeps its block (it is solved with the cameras).
+            for (e, c) in eliminable.iter_mut().zip(&dropped) {
+                *e &= !c;
+            }
+        }
+        let linear = LinearSolver::new(&structure, options.linear_solver, &eliminable)?;
+        let eliminated_blocks = if linear.kind() == LinearSolverKind::SparseCholesky {
+            0
+        } else {
+            eliminable.iter().filter(|&&e| e).count()
+        };
         let lin = Linearization::new(graph, factor_vars, slots, &structure);
         let fixed_count = var_block.iter().filter(|b| b.is_none()).count();
         let summary = Summary {
@@ -331,9 +372,12 @@ impl<'g> Optimizer<'g> {
             fixed_variables: fixed_count,
             factors: graph.len(),
             dimension: structure.n,
+            linear_solver: linear.kind(),
+            factorized_dimension: linear.factorized_dimension(&structure),
+            eliminated_blocks,
             hessian_nnz: structure.nnz(),
-            factor_nnz: cholesky.factor_nnz(),
-            supernodal: cholesky.supernodal,
+            factor_nnz: linear.factor_nnz(),
+            supernodal: linear.supernodal(),
             threads,
             setup_seconds: started.elapsed().as_secs_f64(),
             linearize_seconds: 0.0,
@@ -354,7 +398,7 @@ impl<'g> Optimizer<'g> {
             fixed_count,
             lin,
             structure,
-            cholesky,
+            linear,
             pool,
             threads,
             summary,
@@ -508,7 +552,8 @@ impl<'g> Optimizer<'g> {
         let t = Instant::now();
         let min_diag = self.options.min_diagonal;
         self.lin.apply_damping(&self.structure, mu, min_diag);
-        let r = self.cholesky.factorize(&self.structure, &self.lin.hessian);
+        let (linear, structure, hessian) = (&mut self.linear, &self.structure, &self.lin.hessian);
+        let r = self.pool.install(|| linear.factorize(structure, hessian));
         self.summary.factorize_seconds += t.elapsed().as_secs_f64();
         self.summary.linear_solves += 1;
         r
@@ -520,7 +565,7 @@ impl<'g> Optimizer<'g> {
         for (o, g) in out.iter_mut().zip(&self.lin.gradient) {
             *o = -g;
         }
-        self.cholesky.solve_in_place(out);
+        self.linear.solve_in_place(out);
         self.summary.solve_seconds += t.elapsed().as_secs_f64();
     }
 
