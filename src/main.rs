@@ -3,8 +3,8 @@
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use rigcal::solve::{solve_file, Initialization, SolveError, SolveReport};
-use rigcal_engine::{SolverKind, SolverOptions};
-use rigcal_factors::g2o::{self, NonPositiveDefinite};
+use rigcal_engine::{LinearSolverKind, SolverKind, SolverOptions};
+use rigcal_factors::g2o::NonPositiveDefinite;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -17,20 +17,30 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Optimize a pose graph (g2o: VERTEX_SE3:QUAT / EDGE_SE3:QUAT / VERTEX_SE2 / EDGE_SE2 / FIX).
-    /// The FIX vertices, or else the first vertex, are held fixed.
+    /// Optimize a pose graph (g2o: VERTEX_SE3:QUAT / EDGE_SE3:QUAT / VERTEX_SE2 / EDGE_SE2 / FIX)
+    /// or a bundle-adjustment problem (BAL). A pose graph's FIX vertices, or else its first
+    /// vertex, are held fixed; a BAL problem's gauge is left free (as Ceres does).
     Solve {
-        /// The g2o file.
+        /// The g2o or BAL file (by extension .g2o / .bal, else by content).
         file: PathBuf,
         /// Minimizer: lm (Levenberg-Marquardt), gn (Gauss-Newton) or dogleg.
         #[arg(long, default_value = "lm")]
         solver: SolverKind,
+        /// Linear solver: auto (Schur complement of the landmarks for bundle adjustment,
+        /// sparse Cholesky otherwise), sparse_cholesky, sparse_schur or dense_schur.
+        #[arg(long, default_value = "auto")]
+        linear_solver: LinearSolverKind,
         /// Maximum number of iterations.
         #[arg(long, default_value_t = 100)]
         max_iterations: usize,
         /// Threads for linearization and factorization (0 = all cores).
         #[arg(long, default_value_t = 1)]
         threads: usize,
+        /// LM's initial damping relative to diag(H) (default: 1e-8 for pose graphs, whose
+        /// first Gauss-Newton steps are good; 1e-4 for bundle adjustment, Ceres's default
+        /// initial trust region of 1e4).
+        #[arg(long)]
+        initial_damping: Option<f64>,
         /// Relative cost decrease below which the solve stops.
         #[arg(long, default_value_t = 1e-6)]
         function_tolerance: f64,
@@ -44,7 +54,7 @@ enum Command {
         /// Print the per-iteration log (cost, damping, step norm).
         #[arg(long)]
         verbose: bool,
-        /// Write the optimized graph to this g2o file (atomically).
+        /// Write the optimized problem to this file, in the input's format (atomically).
         #[arg(long)]
         output: Option<PathBuf>,
         /// Replace information matrices that are not positive definite by the nearest
@@ -60,7 +70,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            let input_error = e.chain().any(|c| matches!(c.downcast_ref::<SolveError>(), Some(SolveError::Input(_))));
+            let input_error = e.chain().any(|c| c.downcast_ref::<SolveError>().is_some_and(|s| s.is_input_error()));
             ExitCode::from(if input_error { 2 } else { 1 })
         }
     }
@@ -71,7 +81,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Solve {
             file,
             solver,
+            linear_solver,
             max_iterations,
+            initial_damping,
             threads,
             function_tolerance,
             init,
@@ -82,6 +94,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             let options = SolverOptions {
                 solver,
+                linear_solver,
                 max_iterations,
                 threads,
                 function_tolerance,
@@ -89,12 +102,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 ..SolverOptions::default()
             };
             let policy = if project_information { NonPositiveDefinite::Project } else { NonPositiveDefinite::Error };
-            let outcome = solve_file(&file, policy, init, options)?;
+            if let Some(d) = initial_damping {
+                anyhow::ensure!(d.is_finite() && d > 0.0, "--initial-damping must be a positive number, got {d}");
+            }
+            let outcome = solve_file(&file, policy, init, options, initial_damping)?;
             let (init_seconds, file_cost) = (outcome.init_seconds, outcome.file_cost);
             let s = &outcome.summary;
             if let Some(out) = &output {
-                let text = g2o::to_string(&outcome.graph.graph, &outcome.values, &outcome.fixed)
-                    .map_err(anyhow::Error::msg)?;
+                let text =
+                    outcome.problem.to_file_string(&outcome.values, &outcome.fixed).map_err(anyhow::Error::msg)?;
                 rigcal::output::write_atomic(out, text.as_bytes())
                     .with_context(|| format!("writing {}", out.display()))?;
             }
@@ -111,7 +127,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     file_cost,
                     variables: s.variables,
                     factors: s.factors,
-                    projected_information_matrices: outcome.graph.projected_edges,
+                    projected_information_matrices: outcome.problem.projected_edges(),
                     summary: s,
                 };
                 println!("{}", serde_json::to_string(&report)?);
@@ -129,10 +145,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                         r.iteration, r.cost, r.damping, r.step_norm, r.tries
                     );
                 }
-                if outcome.graph.projected_edges > 0 {
+                if outcome.problem.projected_edges() > 0 {
                     println!(
                         "warning: {} information matrices were not positive definite and were projected",
-                        outcome.graph.projected_edges
+                        outcome.problem.projected_edges()
                     );
                 }
                 println!(
@@ -144,7 +160,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     s.iterations,
                     s.linear_solves
                 );
-                if init != Initialization::None && outcome.graph.is_3d {
+                if init != Initialization::None && outcome.problem.is_3d_pose_graph() {
                     println!(
                         "initialization {init:?}: {init_seconds:.3} s (cost at the file's values {file_cost:.6e})"
                     );
@@ -153,6 +169,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     "termination: {:?} ({})",
                     s.termination,
                     if s.converged { "converged" } else { "NOT converged" }
+                );
+                println!(
+                    "linear solver {}: {} of {} unknowns factorized ({} landmark blocks eliminated)",
+                    s.linear_solver, s.factorized_dimension, s.dimension, s.eliminated_blocks
                 );
                 println!(
                     "time: {:.3} s total = setup {:.3} + linearize {:.3} + evaluate {:.3} + factorize {:.3} + solve {:.3} (threads {}, {} factorization, nnz(L) = {})",

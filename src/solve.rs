@@ -1,6 +1,12 @@
-//! `rigcal solve`: optimize a pose graph (g2o) and report what the solver did.
+//! `rigcal solve`: optimize a pose graph (g2o) or a bundle-adjustment problem (BAL) and report
+//! what the solver did.
+//!
+//! The format is chosen by the extension (`.g2o`, `.bal`), else by the content (a BAL file
+//! starts with three integers). Pose graphs hold their `FIX` vertices (or else the first
+//! vertex) fixed; BAL problems are solved with the gauge free, as Ceres's bundle adjuster.
 
-use rigcal_engine::{EngineError, Key, Optimizer, SolverOptions, Summary, Values};
+use rigcal_engine::{EngineError, FactorGraph, Key, Optimizer, SolverOptions, Summary, Values};
+use rigcal_factors::bal::{self, BalError, BalProblem};
 use rigcal_factors::chordal_initialization::chordal_initialization;
 use rigcal_factors::g2o::{self, G2oError, NonPositiveDefinite};
 use serde::Serialize;
@@ -10,12 +16,82 @@ use thiserror::Error;
 /// Failures of a solve run. `Input` errors mean the file is at fault (exit code 2).
 #[derive(Debug, Error)]
 pub enum SolveError {
-    /// The input file is unreadable or malformed.
+    /// The input file is unreadable or malformed (g2o).
     #[error(transparent)]
     Input(#[from] G2oError),
+    /// The input file is unreadable or malformed (BAL).
+    #[error(transparent)]
+    BalInput(#[from] BalError),
     /// The problem could not be solved.
     #[error(transparent)]
     Engine(#[from] EngineError),
+}
+
+impl SolveError {
+    /// `true` if the input file is at fault (exit code 2).
+    pub fn is_input_error(&self) -> bool {
+        matches!(self, SolveError::Input(_) | SolveError::BalInput(_))
+    }
+}
+
+/// A problem read from a file.
+#[derive(Debug)]
+pub enum Problem {
+    /// A g2o pose graph.
+    PoseGraph(g2o::G2oGraph),
+    /// A BAL bundle-adjustment problem.
+    Bundle(BalProblem),
+}
+
+impl Problem {
+    /// The factors.
+    pub fn graph(&self) -> &FactorGraph {
+        match self {
+            Problem::PoseGraph(g) => &g.graph,
+            Problem::Bundle(b) => &b.graph,
+        }
+    }
+    /// The values as read.
+    pub fn values(&self) -> &Values {
+        match self {
+            Problem::PoseGraph(g) => &g.values,
+            Problem::Bundle(b) => &b.values,
+        }
+    }
+    /// Edges whose information matrix was projected (pose graphs only).
+    pub fn projected_edges(&self) -> usize {
+        match self {
+            Problem::PoseGraph(g) => g.projected_edges,
+            Problem::Bundle(_) => 0,
+        }
+    }
+    /// `true` for a 3D pose graph (the chordal initialization applies).
+    pub fn is_3d_pose_graph(&self) -> bool {
+        matches!(self, Problem::PoseGraph(g) if g.is_3d)
+    }
+    /// The problem with `values` in its own file format.
+    pub fn to_file_string(&self, values: &Values, fixed: &[Key]) -> Result<String, String> {
+        match self {
+            Problem::PoseGraph(g) => g2o::to_string(&g.graph, values, fixed),
+            Problem::Bundle(b) => bal::to_string(b, values).map_err(|e| e.to_string()),
+        }
+    }
+}
+
+/// Reads a g2o or BAL file (see the module documentation for how the format is chosen).
+pub fn read_problem(path: &Path, policy: NonPositiveDefinite) -> Result<Problem, SolveError> {
+    let text = std::fs::read_to_string(path).map_err(|error| G2oError::Io { path: path.to_path_buf(), error })?;
+    let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase());
+    let is_bal = match ext.as_deref() {
+        Some("g2o") => false,
+        Some("bal") => true,
+        _ => bal::looks_like_bal(&text),
+    };
+    Ok(if is_bal {
+        Problem::Bundle(bal::parse(&text, path)?)
+    } else {
+        Problem::PoseGraph(g2o::parse(&text, path, policy)?)
+    })
 }
 
 /// The result of a solve: its summary and the optimized values.
@@ -24,8 +100,8 @@ pub struct SolveOutcome {
     pub summary: Summary,
     /// The optimized values.
     pub values: Values,
-    /// The graph as read.
-    pub graph: g2o::G2oGraph,
+    /// The problem as read.
+    pub problem: Problem,
     /// The keys held fixed.
     pub fixed: Vec<Key>,
     /// Seconds spent on the initialization.
@@ -92,35 +168,48 @@ impl std::str::FromStr for Initialization {
     }
 }
 
-/// Reads `path`, fixes the `FIX` vertices (or else the first vertex), optionally
-/// re-initializes, and solves.
+/// LM's initial damping for bundle adjustment: Ceres's default initial trust region (1e4).
+pub const BUNDLE_ADJUSTMENT_INITIAL_DAMPING: f64 = 1e-4;
+
+/// Reads `path`; for a pose graph fixes the `FIX` vertices (or else the first vertex) and
+/// optionally re-initializes; solves.
 pub fn solve_file(
     path: &Path,
     policy: NonPositiveDefinite,
     init: Initialization,
-    options: SolverOptions,
+    mut options: SolverOptions,
+    initial_damping: Option<f64>,
 ) -> Result<SolveOutcome, SolveError> {
-    let graph = g2o::read(path, policy)?;
-    let fixed = if graph.fixed.is_empty() { graph.values.keys().take(1).collect() } else { graph.fixed.clone() };
+    let problem = read_problem(path, policy)?;
+    options.initial_damping = initial_damping.unwrap_or(match problem {
+        Problem::PoseGraph(_) => SolverOptions::default().initial_damping,
+        Problem::Bundle(_) => BUNDLE_ADJUSTMENT_INITIAL_DAMPING,
+    });
+    let fixed = match &problem {
+        Problem::PoseGraph(g) if g.fixed.is_empty() => g.values.keys().take(1).collect(),
+        Problem::PoseGraph(g) => g.fixed.clone(),
+        Problem::Bundle(_) => Vec::new(),
+    };
+    let (graph, values) = (problem.graph(), problem.values());
     let started = std::time::Instant::now();
-    let file_cost = graph.graph.cost(&graph.values)?;
+    let file_cost = graph.cost(values)?;
     let start = match init {
-        Initialization::Chordal if graph.is_3d => chordal_initialization(&graph.graph, &graph.values, &fixed)?,
-        Initialization::Auto if graph.is_3d => {
-            let chordal = chordal_initialization(&graph.graph, &graph.values, &fixed)?;
-            if graph.graph.cost(&chordal)? < file_cost {
+        Initialization::Chordal if problem.is_3d_pose_graph() => chordal_initialization(graph, values, &fixed)?,
+        Initialization::Auto if problem.is_3d_pose_graph() => {
+            let chordal = chordal_initialization(graph, values, &fixed)?;
+            if graph.cost(&chordal)? < file_cost {
                 chordal
             } else {
-                graph.values.clone()
+                values.clone()
             }
         }
-        _ => graph.values.clone(),
+        _ => values.clone(),
     };
     let init_seconds = started.elapsed().as_secs_f64();
-    let mut opt = Optimizer::new(&graph.graph, &start, &fixed, options)?;
+    let mut opt = Optimizer::new(graph, &start, &fixed, options)?;
     let summary = opt.run()?.clone();
     let mut values = start;
     opt.update_values(&mut values);
     drop(opt);
-    Ok(SolveOutcome { summary, values, graph, fixed, init_seconds, file_cost })
+    Ok(SolveOutcome { summary, values, problem, fixed, init_seconds, file_cost })
 }

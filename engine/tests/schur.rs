@@ -68,7 +68,7 @@ fn problem(poses: usize, landmarks: usize, couple_landmarks: bool) -> (FactorGra
         let t = SE3::exp(&xi);
         let mut noise = Vector6::zeros();
         noise.iter_mut().for_each(|x| *x = rng.random_range(-0.05..0.05));
-        truth.insert(Key::symbol('x', i as u64), t.clone()).unwrap();
+        truth.insert(Key::symbol('x', i as u64), t).unwrap();
         init.insert(Key::symbol('x', i as u64), t.compose(&SE3::exp(&noise))).unwrap();
     }
     for j in 0..landmarks {
@@ -93,14 +93,14 @@ fn problem(poses: usize, landmarks: usize, couple_landmarks: bool) -> (FactorGra
         g.add(
             VariablePrior::new(
                 Key::symbol('l', 1),
-                Box::new(truth.get::<Point3>(Key::symbol('l', 1)).unwrap().clone()),
+                Box::new(*truth.get::<Point3>(Key::symbol('l', 1)).unwrap()),
                 NoiseModel::unit(3),
             )
             .unwrap(),
         );
         g.add(LandmarkDistance { keys: [Key::symbol('l', 2), Key::symbol('l', 3)], d: 1.0 });
     }
-    let p0 = truth.get::<SE3>(Key::symbol('x', 0)).unwrap().clone();
+    let p0 = *truth.get::<SE3>(Key::symbol('x', 0)).unwrap();
     g.add(VariablePrior::new(Key::symbol('x', 0), Box::new(p0), NoiseModel::isotropic(6, 1e-3).unwrap()).unwrap());
     (g, init, truth)
 }

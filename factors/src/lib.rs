@@ -2,7 +2,7 @@
 //!
 //! The factors of rigcal, one file per factor, each with its math (residual, frames, units,
 //! noise) in its doc comment and analytic Jacobians checked against central differences in its
-//! tests; and the graph file formats (g2o) that turn files into factors and values.
+//! tests; and the graph file formats (g2o, BAL) that turn files into factors and values.
 //!
 //! What it is not for: solving (that is `rigcal-engine`) or reading sensor recordings (that is
 //! `rigcal-sensors`).
@@ -11,14 +11,35 @@
 //! doc-commented math and a Jacobian test using `rigcal_engine::numeric::check_jacobians`; then
 //! a `pub mod` line below. Nothing in the engine changes.
 
+pub mod bal;
 pub mod between_se2;
 pub mod between_se3;
+pub mod board_pnp;
+pub mod camera_model;
 pub mod chordal_initialization;
 pub mod g2o;
+pub mod hand_eye;
+pub mod lidar_board_plane;
+pub mod lidar_trajectory_prior;
+pub mod pose_interpolation;
 pub mod prior_se2;
 pub mod prior_se3;
+pub mod reprojection;
+pub mod snavely_camera;
+pub mod snavely_reprojection;
+pub mod vo_between;
 
 pub use between_se2::BetweenSE2;
 pub use between_se3::BetweenSE3;
+pub use board_pnp::{solve_board_pose, BoardPnpFactor, BoardPose, BoardTarget};
+pub use camera_model::{CameraModel, Distortion, DistortionKind};
+pub use hand_eye::{HandEyeFactor, HandEyeReference, MeasuredMotion};
+pub use lidar_board_plane::LidarBoardPlaneFactor;
+pub use lidar_trajectory_prior::{LidarPriorReference, LidarTrajectoryPrior};
+pub use pose_interpolation::{CalibrationInputError, PoseSnippet};
 pub use prior_se2::PriorSE2;
 pub use prior_se3::PriorSE3;
+pub use reprojection::ReprojectionFactor;
+pub use snavely_camera::SnavelyCamera;
+pub use snavely_reprojection::SnavelyReprojection;
+pub use vo_between::{SpeedDependentNoise, VoBetweenFactor};

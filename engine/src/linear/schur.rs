@@ -111,6 +111,8 @@ pub struct SchurComplement {
     /// Column pointers of the reduced storage (dense: `j · nr`).
     col_ptr: Vec<usize>,
     values: Vec<f64>,
+    /// One buffer per reduced block for phase 2 (allocated once).
+    sums: Vec<Vec<f64>>,
     sparse: Option<(BlockStructure, SparseCholesky)>,
     dense_mem: MemBuffer,
     reduced_rhs: Vec<f64>,
@@ -266,6 +268,7 @@ impl SchurComplement {
             ReducedSystemKind::Sparse => faer::dyn_stack::StackReq::EMPTY,
         })
         .map_err(|_| EngineError::Linear("out of memory for the reduced system".into()))?;
+        let sums = blocks.iter().map(|b| vec![0.0; kept_dim[b.r1] * kept_dim[b.r2]]).collect();
         Ok(Self {
             n: full.n,
             kind,
@@ -277,6 +280,7 @@ impl SchurComplement {
             blocks,
             col_ptr,
             values: vec![0.0; nvalues],
+            sums,
             sparse,
             dense_mem,
             reduced_rhs: vec![0.0; nr],
@@ -317,36 +321,52 @@ impl SchurComplement {
         let kept_dim = &self.kept_dim;
         self.eliminated.par_iter_mut().with_min_len(64).for_each(|e| {
             let d = e.dim;
-            let mut dm = DMatrix::<f64>::zeros(d, d);
-            for c in 0..d {
-                let base = cp[e.offset + c] + e.diag_slot;
-                for r in 0..=c {
-                    dm[(r, c)] = h[base + r];
-                    dm[(c, r)] = h[base + r];
-                }
-            }
             e.ok = false;
-            let Some(chol) = dm.cholesky() else { return };
-            let inv = chol.inverse();
-            if inv.iter().any(|x| !x.is_finite()) {
-                return;
+            let read = |r: usize, c: usize| h[cp[e.offset + c.max(r)] + e.diag_slot + c.min(r)];
+            if d == 3 {
+                let dm = nalgebra::Matrix3::from_fn(read);
+                let Some(chol) = dm.cholesky() else { return };
+                let inv = chol.inverse();
+                if inv.iter().any(|x| !x.is_finite()) {
+                    return;
+                }
+                e.dinv.copy_from_slice(inv.as_slice());
+            } else {
+                let dm = DMatrix::<f64>::from_fn(d, d, read);
+                let Some(chol) = dm.cholesky() else { return };
+                let inv = chol.inverse();
+                if inv.iter().any(|x| !x.is_finite()) {
+                    return;
+                }
+                e.dinv.copy_from_slice(inv.as_slice());
             }
-            e.dinv.copy_from_slice(inv.as_slice());
             for (li, l) in e.links.iter().enumerate() {
                 let dc = kept_dim[l.kept];
                 let off = e.link_off[li];
-                for c in 0..d {
+                let hcp = &mut e.hcp[off..off + dc * d];
+                if l.loc.transposed {
+                    // Stored as H_pc: column r of it holds H_cp(r, 0..d) contiguously.
                     for r in 0..dc {
-                        e.hcp[off + c * dc + r] = read_block(cp, h, l.loc, r, c);
+                        let base = cp[l.loc.col0 + r] + l.loc.slot;
+                        for (c, x) in h[base..base + d].iter().enumerate() {
+                            hcp[c * dc + r] = *x;
+                        }
+                    }
+                } else {
+                    for (c, col) in hcp.chunks_exact_mut(dc).enumerate() {
+                        let base = cp[l.loc.col0 + c] + l.loc.slot;
+                        col.copy_from_slice(&h[base..base + dc]);
                     }
                 }
-                for c in 0..d {
-                    for r in 0..dc {
-                        let mut s = 0.0;
-                        for q in 0..d {
-                            s += e.hcp[off + q * dc + r] * e.dinv[c * d + q];
+                // W = H_cp D⁻¹, column by column: W(:, c) = Σ_q H_cp(:, q) D⁻¹(q, c).
+                let w = &mut e.w[off..off + dc * d];
+                w.iter_mut().for_each(|x| *x = 0.0);
+                for (c, w_c) in w.chunks_exact_mut(dc).enumerate() {
+                    for (q, h_q) in hcp.chunks_exact(dc).enumerate() {
+                        let a = e.dinv[c * d + q];
+                        for (o, x) in w_c.iter_mut().zip(h_q) {
+                            *o += x * a;
                         }
-                        e.w[off + c * dc + r] = s;
                     }
                 }
             }
@@ -357,45 +377,29 @@ impl SchurComplement {
         }
         // Phase 2, per reduced block: H_c1c2 − Σ_p W_c1p H_pc2 (upper part of diagonal blocks).
         let (eliminated, kept_dim) = (&self.eliminated, &self.kept_dim);
-        let sums: Vec<Vec<f64>> = self
-            .blocks
-            .par_iter()
-            .with_min_len(4)
-            .map(|b| {
-                let (d1, d2) = (kept_dim[b.r1], kept_dim[b.r2]);
-                let mut out = vec![0.0; d1 * d2];
-                if let Some(loc) = b.full {
-                    for c in 0..d2 {
-                        let rows = if b.r1 == b.r2 { c + 1 } else { d1 };
-                        for r in 0..rows {
-                            out[c * d1 + r] = read_block(cp, h, loc, r, c);
-                        }
+        self.blocks.par_iter().zip(self.sums.par_iter_mut()).with_min_len(4).for_each(|(b, out)| {
+            let (d1, d2) = (kept_dim[b.r1], kept_dim[b.r2]);
+            out.iter_mut().for_each(|x| *x = 0.0);
+            if let Some(loc) = b.full {
+                for c in 0..d2 {
+                    let rows = if b.r1 == b.r2 { c + 1 } else { d1 };
+                    for r in 0..rows {
+                        out[c * d1 + r] = read_block(cp, h, loc, r, c);
                     }
                 }
-                for &(ei, la, lb) in &b.terms {
-                    let e = &eliminated[ei as usize];
-                    let d = e.dim;
-                    let w = &e.w[e.link_off[la as usize]..];
-                    let hb = &e.hcp[e.link_off[lb as usize]..];
-                    for c in 0..d2 {
-                        let rows = if b.r1 == b.r2 { c + 1 } else { d1 };
-                        for r in 0..rows {
-                            let mut s = 0.0;
-                            for q in 0..d {
-                                // W_c1p(r, q) · H_pc2(q, c) = W(r, q) · H_c2p(c, q)
-                                s += w[q * d1 + r] * hb[q * d2 + c];
-                            }
-                            out[c * d1 + r] -= s;
-                        }
-                    }
-                }
-                out
-            })
-            .collect();
+            }
+            for &(ei, la, lb) in &b.terms {
+                let e = &eliminated[ei as usize];
+                let d = e.dim;
+                let w = &e.w[e.link_off[la as usize]..e.link_off[la as usize] + d1 * d];
+                let hb = &e.hcp[e.link_off[lb as usize]..e.link_off[lb as usize] + d2 * d];
+                subtract_w_ht(out, w, hb, d1, d2, d);
+            }
+        });
         if self.kind == ReducedSystemKind::Dense {
             self.values.iter_mut().for_each(|x| *x = 0.0);
         }
-        for (b, s) in self.blocks.iter().zip(&sums) {
+        for (b, s) in self.blocks.iter().zip(&self.sums) {
             let (d1, d2) = (self.kept_dim[b.r1], self.kept_dim[b.r2]);
             let o2 = self.kept_offset[b.r2];
             for c in 0..d2 {
@@ -512,6 +516,64 @@ impl SchurComplement {
         let n = self.n;
         for j in 0..k {
             self.solve_in_place(&mut rhs[j * n..(j + 1) * n]);
+        }
+    }
+}
+
+/// `out (d1 × d2) −= W (d1 × d) · Hᵀ` with `H` stored `d2 × d`, all column-major. Whole
+/// blocks (also on the diagonal, where only the upper part is kept afterwards), so that the
+/// inner loops have fixed lengths and vectorize; `d = 3` (points) has its own kernel.
+#[inline]
+fn subtract_w_ht(out: &mut [f64], w: &[f64], h: &[f64], d1: usize, d2: usize, d: usize) {
+    match (d1, d2, d) {
+        (9, 9, 3) => return subtract_w_ht_fixed::<9, 9, 3>(out, w, h),
+        (6, 6, 3) => return subtract_w_ht_fixed::<6, 6, 3>(out, w, h),
+        (9, 6, 3) => return subtract_w_ht_fixed::<9, 6, 3>(out, w, h),
+        (6, 9, 3) => return subtract_w_ht_fixed::<6, 9, 3>(out, w, h),
+        _ => {}
+    }
+    if d == 3 {
+        let (w0, rest) = w.split_at(d1);
+        let (w1, w2) = rest.split_at(d1);
+        let (h0, rest) = h.split_at(d2);
+        let (h1, h2) = rest.split_at(d2);
+        for (c, out_c) in out.chunks_exact_mut(d1).enumerate() {
+            let (a0, a1, a2) = (h0[c], h1[c], h2[c]);
+            for (((o, x0), x1), x2) in out_c.iter_mut().zip(w0).zip(w1).zip(&w2[..d1]) {
+                *o -= x0 * a0 + x1 * a1 + x2 * a2;
+            }
+        }
+    } else {
+        for (c, out_c) in out.chunks_exact_mut(d1).enumerate() {
+            for (w_q, h_q) in w.chunks_exact(d1).zip(h.chunks_exact(d2)) {
+                let a = h_q[c];
+                for (o, x) in out_c.iter_mut().zip(w_q) {
+                    *o -= x * a;
+                }
+            }
+        }
+    }
+}
+
+/// [`subtract_w_ht`] for sizes known at compile time (cameras of 9 or poses of 6 against
+/// points of 3): constant loop bounds, which the compiler unrolls and vectorizes.
+#[inline]
+fn subtract_w_ht_fixed<const D1: usize, const D2: usize, const D: usize>(out: &mut [f64], w: &[f64], h: &[f64]) {
+    let out = &mut out[..D1 * D2];
+    let w = &w[..D1 * D];
+    let h = &h[..D2 * D];
+    for c in 0..D2 {
+        let mut col = [0.0f64; D1];
+        for q in 0..D {
+            let a = h[q * D2 + c];
+            let wq = &w[q * D1..q * D1 + D1];
+            for r in 0..D1 {
+                col[r] += wq[r] * a;
+            }
+        }
+        let o = &mut out[c * D1..c * D1 + D1];
+        for r in 0..D1 {
+            o[r] -= col[r];
         }
     }
 }

@@ -63,9 +63,9 @@ impl std::fmt::Display for LinearSolverKind {
 /// A prepared linear solver for one pattern.
 pub enum LinearSolver {
     /// Sparse Cholesky of `H`.
-    Cholesky(SparseCholesky),
+    Cholesky(Box<SparseCholesky>),
     /// Schur complement of the landmark blocks.
-    Schur(SchurComplement),
+    Schur(Box<SchurComplement>),
 }
 
 impl LinearSolver {
@@ -90,13 +90,17 @@ impl LinearSolver {
             LinearSolverKind::SparseSchur | LinearSolverKind::DenseSchur if count == 0 => Err(EngineError::Linear(
                 format!("{kind} asked for, but the problem has no landmark (Point3) variables to eliminate"),
             )),
-            LinearSolverKind::SparseSchur => {
-                Ok(LinearSolver::Schur(SchurComplement::new(structure, eliminable, ReducedSystemKind::Sparse)?))
-            }
-            LinearSolverKind::DenseSchur => {
-                Ok(LinearSolver::Schur(SchurComplement::new(structure, eliminable, ReducedSystemKind::Dense)?))
-            }
-            _ => Ok(LinearSolver::Cholesky(SparseCholesky::new(structure)?)),
+            LinearSolverKind::SparseSchur => Ok(LinearSolver::Schur(Box::new(SchurComplement::new(
+                structure,
+                eliminable,
+                ReducedSystemKind::Sparse,
+            )?))),
+            LinearSolverKind::DenseSchur => Ok(LinearSolver::Schur(Box::new(SchurComplement::new(
+                structure,
+                eliminable,
+                ReducedSystemKind::Dense,
+            )?))),
+            _ => Ok(LinearSolver::Cholesky(Box::new(SparseCholesky::new(structure)?))),
         }
     }
 

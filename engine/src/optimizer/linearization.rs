@@ -108,13 +108,22 @@ impl Linearization {
                 Some(k) => 0.5 * k.correct(&mut w.residual, Some(DMatrixViewMut::from_slice(&mut w.jacobian, m, nf))),
                 None => 0.5 * w.residual.iter().map(|x| x * x).sum::<f64>(),
             };
-            // g = J̃ᵀ r̃ and the pair products J̃_aᵀ J̃_b, as plain loops over the column-major
-            // buffer (the blocks are tiny; a general GEMM's dispatch would dominate).
-            let jac = &w.jacobian;
-            for (c, g) in w.grad.iter_mut().enumerate() {
-                let col = &jac[c * m..(c + 1) * m];
-                *g = col.iter().zip(&w.residual).map(|(a, b)| a * b).sum();
+            // g = J̃ᵀ r̃ and the pair products J̃_aᵀ J̃_b, from a row-major copy of J̃, as axpys
+            // over contiguous rows (the blocks are tiny; a general GEMM's dispatch would
+            // dominate). Each entry sums its rows k = 0..m in order.
+            let mut jt: SmallVec<[f64; 256]> = SmallVec::from_elem(0.0, m * nf);
+            for (c, col) in w.jacobian.chunks_exact(m).enumerate() {
+                for (k, x) in col.iter().enumerate() {
+                    jt[k * nf + c] = *x;
+                }
             }
+            w.grad.iter_mut().for_each(|g| *g = 0.0);
+            for (row, rk) in jt.chunks_exact(nf).zip(&w.residual) {
+                for (g, j) in w.grad.iter_mut().zip(row) {
+                    *g += j * rk;
+                }
+            }
+            w.blocks.iter_mut().for_each(|x| *x = 0.0);
             let mut off = 0;
             for p in &s.pairs {
                 let (la, lb) = (p.local_row as usize, p.local_col as usize);
@@ -122,12 +131,14 @@ impl Linearization {
                 let da = refs[la].dim();
                 let db = refs[lb].dim();
                 let out = &mut w.blocks[off..off + da * db];
-                for c in 0..db {
-                    let colb = &jac[(cb + c) * m..(cb + c + 1) * m];
-                    let rows = if p.diagonal { c + 1 } else { da };
-                    for r in 0..rows {
-                        let cola = &jac[(ca + r) * m..(ca + r + 1) * m];
-                        out[c * da + r] = cola.iter().zip(colb).map(|(a, b)| a * b).sum();
+                for row in jt.chunks_exact(nf) {
+                    let ra = &row[ca..ca + da];
+                    for (c, out_c) in out.chunks_exact_mut(da).enumerate() {
+                        let a = row[cb + c];
+                        let rows = if p.diagonal { c + 1 } else { da };
+                        for (o, x) in out_c[..rows].iter_mut().zip(&ra[..rows]) {
+                            *o += x * a;
+                        }
                     }
                 }
                 off += da * db;
