@@ -100,14 +100,8 @@ fn a_graph_with_every_factor_type_round_trips_through_json() {
     )
     .unwrap();
     g.add(
-        ReprojectionFactor::camera_pose(
-            k('c', 0),
-            k('l', 0),
-            Vector2::new(300.0, 200.0),
-            camera.clone(),
-            NoiseModel::unit(2),
-        )
-        .unwrap(),
+        ReprojectionFactor::camera_pose(k('c', 0), k('l', 0), Vector2::new(300.0, 200.0), camera, NoiseModel::unit(2))
+            .unwrap(),
     );
     let board = BoardTarget::checkerboard(3, 4, 0.05).unwrap();
     let corners: Vec<Vector2<f64>> =
