@@ -218,14 +218,14 @@ pub fn to_string(problem: &BalProblem, values: &Values) -> Result<String, BalErr
         let r = factor_as::<SnavelyReprojection>(f.as_ref())
             .ok_or_else(|| BalError::Values(format!("factor {} is not a BAL observation", f.type_name())))?;
         let (c, p) = (r_index(f.keys()[0]), r_index(f.keys()[1]));
-        let _ = writeln!(s, "{c} {p} {:e} {:e}", r.observed.x, r.observed.y);
+        let _ = writeln!(s, "{c} {p} {:.16e} {:.16e}", r.observed.x, r.observed.y);
     }
     for i in 0..problem.cameras {
         let c = values
             .get::<SnavelyCamera>(camera_key(i))
             .ok_or_else(|| BalError::Values(format!("no camera value for {}", camera_key(i))))?;
         for v in c.to_bal() {
-            let _ = writeln!(s, "{v:e}");
+            let _ = writeln!(s, "{v:.16e}");
         }
     }
     for j in 0..problem.points {
@@ -233,7 +233,7 @@ pub fn to_string(problem: &BalProblem, values: &Values) -> Result<String, BalErr
             .get::<Point3>(point_key(j))
             .ok_or_else(|| BalError::Values(format!("no point value for {}", point_key(j))))?;
         for v in p.0.iter() {
-            let _ = writeln!(s, "{v:e}");
+            let _ = writeln!(s, "{v:.16e}");
         }
     }
     Ok(s)
