@@ -525,6 +525,14 @@ impl SchurComplement {
 /// inner loops have fixed lengths and vectorize; `d = 3` (points) has its own kernel.
 #[inline]
 fn subtract_w_ht(out: &mut [f64], w: &[f64], h: &[f64], d1: usize, d2: usize, d: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        let done = unsafe { subtract_w_ht_fixed_avx2(out, w, h, d1, d2, d) };
+        if done {
+            return;
+        }
+    }
     match (d1, d2, d) {
         (9, 9, 3) => return subtract_w_ht_fixed::<9, 9, 3>(out, w, h),
         (6, 6, 3) => return subtract_w_ht_fixed::<6, 6, 3>(out, w, h),
@@ -555,13 +563,40 @@ fn subtract_w_ht(out: &mut [f64], w: &[f64], h: &[f64], d1: usize, d2: usize, d:
     }
 }
 
+/// The fixed-size kernels compiled for AVX2 (the same operations in the same order, so the
+/// results are bit-identical to the portable build; the compiler only packs independent
+/// entries into wider registers). Returns `false` for sizes without a fixed kernel.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn subtract_w_ht_fixed_avx2(out: &mut [f64], w: &[f64], h: &[f64], d1: usize, d2: usize, d: usize) -> bool {
+    match (d1, d2, d) {
+        (9, 9, 3) => subtract_w_ht_fixed::<9, 9, 3>(out, w, h),
+        (6, 6, 3) => subtract_w_ht_fixed::<6, 6, 3>(out, w, h),
+        (9, 6, 3) => subtract_w_ht_fixed::<9, 6, 3>(out, w, h),
+        (6, 9, 3) => subtract_w_ht_fixed::<6, 9, 3>(out, w, h),
+        _ => return false,
+    }
+    true
+}
+
 /// [`subtract_w_ht`] for sizes known at compile time (cameras of 9 or poses of 6 against
 /// points of 3): constant loop bounds, which the compiler unrolls and vectorizes.
-#[inline]
+#[inline(always)]
 fn subtract_w_ht_fixed<const D1: usize, const D2: usize, const D: usize>(out: &mut [f64], w: &[f64], h: &[f64]) {
     let out = &mut out[..D1 * D2];
     let w = &w[..D1 * D];
     let h = &h[..D2 * D];
+    if D == 3 {
+        let (w0, w1, w2) = (&w[..D1], &w[D1..2 * D1], &w[2 * D1..3 * D1]);
+        for c in 0..D2 {
+            let (a0, a1, a2) = (h[c], h[D2 + c], h[2 * D2 + c]);
+            let o = &mut out[c * D1..c * D1 + D1];
+            for r in 0..D1 {
+                o[r] -= w0[r] * a0 + w1[r] * a1 + w2[r] * a2;
+            }
+        }
+        return;
+    }
     for c in 0..D2 {
         let mut col = [0.0f64; D1];
         for q in 0..D {
