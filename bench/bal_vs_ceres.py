@@ -79,7 +79,9 @@ def main() -> int:
     out = [BEGIN, "## Bundle adjustment (BAL): rigcal vs Ceres 2.1", "",
            f"Command: `python3 bench/bal_vs_ceres.py --reps {args.reps}` (rigcal {rev}, {now}, {cpu}, "
            f"{platform.system()}). Median of {args.reps} alternating rounds; times are the solve only "
-           "(Ceres `Solve`, rigcal setup + iterations), no parsing. Ratio = rigcal time / Ceres time.", ""]
+           "(Ceres `Solve`, rigcal setup + iterations), no parsing. Ceres runs single-threaded (`num_threads = 1` in "
+           "the peer program); the ratio column gives rigcal's time with 1 thread and with 2 threads over Ceres's "
+           "1-thread time (below 1 = rigcal faster). Both start from the file's values with the gauge free.", ""]
     for name, res, med in rows:
         out += [f"### {name}", "", "| solver | final chi2 (px²) | iterations | median time | rigcal / this |",
                 "|---|---|---|---|---|"]
