@@ -92,6 +92,16 @@ pub fn variable_as<'a, T: Variable>(vars: &[&'a dyn Variable], index: usize) -> 
     })
 }
 
+/// The value of a one-dimensional [`crate::VectorVariable`] (a scale, a time offset) at
+/// position `index` of a factor's variables; `what` names it in the error.
+pub fn scalar_as(vars: &[&dyn Variable], index: usize, what: &str) -> Result<f64, FactorError> {
+    let v = variable_as::<crate::variable::VectorVariable>(vars, index)?;
+    if v.0.len() != 1 {
+        return Err(FactorError::Undefined(format!("{what} variable has dimension {}, expected 1", v.0.len())));
+    }
+    Ok(v.0[0])
+}
+
 /// Whitens an unwhitened residual of `factor` in place and returns its cost
 /// `0.5 ρ(‖W r‖²)` (`0.5 ‖W r‖²` without a robust kernel); `+∞` if it is not finite. The one
 /// definition of a factor's cost, used by every evaluation of the objective.

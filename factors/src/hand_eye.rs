@@ -83,7 +83,7 @@ use crate::pose_interpolation::{
     CalibrationInputError, PoseSnippet,
 };
 use nalgebra::{DMatrixViewMut, Matrix6, Vector6};
-use rigcal_engine::factor::variable_as;
+use rigcal_engine::factor::{scalar_as, variable_as};
 use rigcal_engine::{Factor, FactorError, Key, NoiseModel, RobustKernel, Values, Variable, VectorVariable, SE3};
 use serde::{Deserialize, Serialize};
 
@@ -385,15 +385,6 @@ impl HandEyeFactor {
     }
 }
 
-/// A 1-D variable's value.
-fn scalar_at(vars: &[&dyn Variable], index: usize, what: &str) -> Result<f64, FactorError> {
-    let v = variable_as::<VectorVariable>(vars, index)?;
-    if v.0.len() != 1 {
-        return Err(FactorError::Undefined(format!("{what} variable has dimension {}, expected 1", v.0.len())));
-    }
-    Ok(v.0[0])
-}
-
 #[typetag::serde]
 impl Factor for HandEyeFactor {
     fn keys(&self) -> &[Key] {
@@ -424,8 +415,8 @@ impl Factor for HandEyeFactor {
             )));
         }
         let x = variable_as::<SE3>(vars, 0)?;
-        let s = if self.has_scale { scalar_at(vars, 1, "camera scale")? } else { self.reference.scale };
-        let delta = if has_delta { scalar_at(vars, expected - 1, "time offset")? } else { 0.0 };
+        let s = if self.has_scale { scalar_as(vars, 1, "camera scale")? } else { self.reference.scale };
+        let delta = if has_delta { scalar_as(vars, expected - 1, "time offset")? } else { 0.0 };
         let lin = self.linearize(x, s, delta).map_err(|e| FactorError::Undefined(e.to_string()))?;
         residual.copy_from_slice(lin.r.as_slice());
         if let Some(mut jac) = jacobian {

@@ -59,8 +59,8 @@ use crate::pose_interpolation::{
     PoseSnippet,
 };
 use nalgebra::{DMatrixViewMut, Matrix6};
-use rigcal_engine::factor::variable_as;
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, RobustKernel, Variable, VectorVariable, SE3};
+use rigcal_engine::factor::{scalar_as, variable_as};
+use rigcal_engine::{Factor, FactorError, Key, NoiseModel, RobustKernel, Variable, SE3};
 use serde::{Deserialize, Serialize};
 
 /// The estimate at which a [`LidarTrajectoryPrior`]'s noise is propagated.
@@ -226,15 +226,7 @@ impl Factor for LidarTrajectoryPrior {
         }
         let c = variable_as::<SE3>(vars, 0)?;
         let x = variable_as::<SE3>(vars, 1)?;
-        let delta = if vars.len() == 3 {
-            let v = variable_as::<VectorVariable>(vars, 2)?;
-            if v.0.len() != 1 {
-                return Err(FactorError::Undefined(format!("time-offset variable has dimension {}", v.0.len())));
-            }
-            v.0[0]
-        } else {
-            self.reference.time_offset
-        };
+        let delta = if vars.len() == 3 { scalar_as(vars, 2, "time offset")? } else { self.reference.time_offset };
         let t = self.camera_stamp + delta;
         if !t.is_finite() {
             return Err(FactorError::Undefined(format!("time offset δ = {delta} s is not finite")));
@@ -270,6 +262,7 @@ mod tests {
     use nalgebra::Vector6;
     use rand::{rngs::StdRng, Rng, SeedableRng};
     use rigcal_engine::numeric::check_jacobians;
+    use rigcal_engine::VectorVariable;
 
     fn random_pose(rng: &mut StdRng, angle: f64, dist: f64) -> SE3 {
         SE3::exp(&Vector6::from_fn(|k, _| rng.random_range(-1.0..1.0) * if k < 3 { angle } else { dist }))

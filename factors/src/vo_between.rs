@@ -52,8 +52,8 @@ use crate::pose_interpolation::{
     check_finite, check_pose, check_positive, noise_from_covariance6, CalibrationInputError,
 };
 use nalgebra::{DMatrixViewMut, Matrix6, Vector6};
-use rigcal_engine::factor::variable_as;
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, RobustKernel, Variable, VectorVariable, SE3};
+use rigcal_engine::factor::{scalar_as, variable_as};
+use rigcal_engine::{Factor, FactorError, Key, NoiseModel, RobustKernel, Variable, SE3};
 use serde::{Deserialize, Serialize};
 
 /// The speed-dependent VO covariance `Σ_rv = (v + λ) Σ_r0 / k` of eq. 13 (see the module
@@ -305,15 +305,7 @@ impl Factor for VoBetweenFactor {
         }
         let ti = variable_as::<SE3>(vars, 0)?;
         let tj = variable_as::<SE3>(vars, 1)?;
-        let s = if vars.len() == 3 {
-            let v = variable_as::<VectorVariable>(vars, 2)?;
-            if v.0.len() != 1 {
-                return Err(FactorError::Undefined(format!("scale variable has dimension {}", v.0.len())));
-            }
-            v.0[0]
-        } else {
-            1.0
-        };
+        let s = if vars.len() == 3 { scalar_as(vars, 2, "scale")? } else { 1.0 };
         if !(s.is_finite() && s > 0.0) {
             return Err(FactorError::Undefined(format!("camera scale s = {s} must be > 0")));
         }
@@ -341,6 +333,7 @@ mod tests {
     use super::*;
     use rand::{rngs::StdRng, Rng, SeedableRng};
     use rigcal_engine::numeric::check_jacobians;
+    use rigcal_engine::VectorVariable;
 
     fn random_pose(rng: &mut StdRng, angle: f64, dist: f64) -> SE3 {
         SE3::exp(&Vector6::from_fn(|k, _| rng.random_range(-1.0..1.0) * if k < 3 { angle } else { dist }))
