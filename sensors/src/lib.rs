@@ -3,8 +3,19 @@
 //! Sensor plugins, recording readers (trajectories, MCAP / ROS 2 bags, point clouds) and the rig
 //! simulator: the layer that turns recordings into variables and factors.
 //!
+//! * [`error`]: the [`ReadError`] every reader returns (file, line / byte / message, expectation).
+//! * [`trajectory`]: TUM, KITTI, EuRoC and CSV trajectory files.
+//! * [`pointcloud`]: PCD and PLY point clouds.
+//! * [`bag`]: MCAP (and ROS 2 sqlite) recordings with ROS 2 CDR messages.
+//!
 //! What it is not for: the factors themselves (`rigcal-factors`) and the solver
-//! (`rigcal-engine`). It is filled by the sensors-and-recordings issue; for now it only fixes its
-//! place in the layering (`rigcal → rigcal-sensors → rigcal-factors → rigcal-engine`).
+//! (`rigcal-engine`). Layering: `rigcal → rigcal-sensors → rigcal-factors → rigcal-engine`.
 
+pub mod bag;
+pub mod error;
+pub mod pointcloud;
+pub mod trajectory;
+
+pub use error::{Location, ReadError};
 pub use rigcal_factors as factors;
+pub use trajectory::Trajectory;

@@ -1,0 +1,1 @@
+//! MCAP / ROS 2 recordings (filled by the bag reader work).

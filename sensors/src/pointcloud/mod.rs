@@ -1,0 +1,1 @@
+//! Point clouds (filled by the point-cloud reader work).
