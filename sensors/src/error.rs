@@ -75,11 +75,7 @@ impl ReadError {
 
     /// A format error at `location` of `path`.
     pub fn format(path: impl AsRef<Path>, location: Location, message: impl Into<String>) -> Self {
-        ReadError::Format {
-            path: path.as_ref().to_path_buf(),
-            location,
-            message: message.into(),
-        }
+        ReadError::Format { path: path.as_ref().to_path_buf(), location, message: message.into() }
     }
 
     /// A format error on 1-based `line` of `path`.

@@ -13,9 +13,12 @@
 
 pub mod bag;
 pub mod error;
+pub mod imu;
 pub mod pointcloud;
 pub mod trajectory;
 
 pub use error::{Location, ReadError};
+pub use imu::ImuSample;
+pub use pointcloud::PointCloud;
 pub use rigcal_factors as factors;
 pub use trajectory::Trajectory;

@@ -6,8 +6,8 @@
 //! into `a`, as everywhere in rigcal). Optional per-pose covariances are 6x6 in the tangent order
 //! `[ω; v]` with right perturbation (`T = T̂ · Exp(δ)`, `δ ~ N(0, Σ)`), radians and metres.
 
-use rigcal_engine::lie::SE3;
 use nalgebra::Matrix6;
+use rigcal_engine::lie::SE3;
 use rigcal_factors::PoseSnippet;
 
 /// Timestamped poses `T_world_body(t_k)`.
