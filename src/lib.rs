@@ -5,6 +5,11 @@
 //! holds the command-line front end's building blocks. The layers depend only downwards:
 //! `rigcal → rigcal-sensors → rigcal-factors → rigcal-engine`.
 
+pub mod calibrate;
+pub mod calibration_output;
+pub mod config;
+pub mod fuzzing;
+pub mod inspect;
 pub mod output;
 pub mod solve;
 

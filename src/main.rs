@@ -62,6 +62,27 @@ enum Command {
         #[arg(long)]
         project_information: bool,
     },
+    /// Show what a recording or data file holds: a bag's topics, types, counts, rates and time
+    /// range (like `ros2 bag info`), a point cloud's fields and size, or a trajectory's poses,
+    /// rate and extent.
+    Inspect {
+        /// An .mcap / .db3 file or rosbag2 folder, a .pcd / .ply cloud, or a trajectory file.
+        file: PathBuf,
+        /// Print JSON instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// An error in the user's input (file, config): exit code 2.
+#[derive(Debug, thiserror::Error)]
+#[error(transparent)]
+struct InputError(Box<dyn std::error::Error + Send + Sync + 'static>);
+
+impl From<rigcal_sensors::ReadError> for InputError {
+    fn from(e: rigcal_sensors::ReadError) -> Self {
+        InputError(Box::new(e))
+    }
 }
 
 fn main() -> ExitCode {
@@ -70,7 +91,10 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            let input_error = e.chain().any(|c| c.downcast_ref::<SolveError>().is_some_and(|s| s.is_input_error()));
+            let input_error = e.chain().any(|c| {
+                c.downcast_ref::<SolveError>().is_some_and(|s| s.is_input_error())
+                    || c.downcast_ref::<InputError>().is_some()
+            });
             ExitCode::from(if input_error { 2 } else { 1 })
         }
     }
@@ -78,6 +102,15 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Inspect { file, json } => {
+            let report = rigcal::inspect::inspect_path(&file).map_err(InputError::from)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{report}");
+            }
+            Ok(())
+        }
         Command::Solve {
             file,
             solver,

@@ -7,6 +7,8 @@
 //! * [`trajectory`]: TUM, KITTI, EuRoC and CSV trajectory files.
 //! * [`pointcloud`]: PCD and PLY point clouds.
 //! * [`bag`]: MCAP (and ROS 2 sqlite) recordings with ROS 2 CDR messages.
+//! * [`sensor`]: the [`Sensor`] plugin trait; [`plugins`]: LiDAR, camera, IMU, pose source;
+//!   [`source`]: where a trajectory comes from; [`problem`]: the [`CalibrationProblem`] they fill.
 //!
 //! What it is not for: the factors themselves (`rigcal-factors`) and the solver
 //! (`rigcal-engine`). Layering: `rigcal → rigcal-sensors → rigcal-factors → rigcal-engine`.
@@ -14,11 +16,18 @@
 pub mod bag;
 pub mod error;
 pub mod imu;
+pub mod plugins;
 pub mod pointcloud;
+pub mod problem;
+pub mod sensor;
+pub mod source;
 pub mod trajectory;
 
 pub use error::{Location, ReadError};
 pub use imu::ImuSample;
 pub use pointcloud::PointCloud;
+pub use problem::CalibrationProblem;
 pub use rigcal_factors as factors;
+pub use sensor::{Sensor, SensorData, SensorError, SensorKind};
+pub use source::TrajectorySource;
 pub use trajectory::Trajectory;

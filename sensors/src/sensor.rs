@@ -1,0 +1,139 @@
+//! The sensor plugin interface: a [`Sensor`] reads its data and contributes variables and factors
+//! to a [`CalibrationProblem`].
+//!
+//! Plugins are trait objects serialized with `typetag` (internally tagged by `type`), so a TOML
+//! config lists them as
+//!
+//! ```toml
+//! [[sensors]]
+//! type = "camera"
+//! name = "cam0"
+//! trajectory = { file = "vo.tum" }
+//! ```
+//!
+//! # Adding a sensor
+//!
+//! One new file in `sensors/src/plugins/` with a `#[derive(Serialize, Deserialize)]
+//! #[serde(deny_unknown_fields)]` settings struct and `#[typetag::serde(name = "my-sensor")]
+//! impl Sensor for MySensor`, plus its `pub mod` line in `plugins/mod.rs`. `check` rejects
+//! impossible settings naming the field; `load` reads the data (returning [`SensorError`]s that
+//! name the file); `contribute` adds its variables and factors. Nothing else changes: typetag
+//! registers the type name, and the config, the CLI and the report pick it up.
+
+use crate::error::ReadError;
+use crate::imu::ImuSample;
+use crate::problem::CalibrationProblem;
+use crate::trajectory::Trajectory;
+use rigcal_factors::CalibrationInputError;
+use std::fmt;
+use std::path::Path;
+
+/// What kind of device a plugin stands for (used to pair sensors for calibration).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SensorKind {
+    /// A LiDAR, whose trajectory comes from LiDAR(-inertial) odometry.
+    Lidar,
+    /// A camera, whose trajectory comes from visual odometry / SLAM.
+    Camera,
+    /// An inertial measurement unit.
+    Imu,
+    /// Poses from another system (ground truth, wheel odometry, GNSS/INS).
+    PoseSource,
+}
+
+impl fmt::Display for SensorKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            SensorKind::Lidar => "lidar",
+            SensorKind::Camera => "camera",
+            SensorKind::Imu => "imu",
+            SensorKind::PoseSource => "pose-source",
+        })
+    }
+}
+
+/// The data a sensor read from its sources.
+#[derive(Clone, Debug, Default)]
+pub struct SensorData {
+    /// Its trajectory `T_world_sensor` (LiDAR odometry, VO, ground truth), if it has one.
+    pub trajectory: Option<Trajectory>,
+    /// IMU samples, for an IMU.
+    pub imu: Vec<ImuSample>,
+}
+
+/// A sensor could not be set up, read or added to the problem.
+#[derive(Debug, thiserror::Error)]
+pub enum SensorError {
+    /// A setting is impossible (`field` is its path in the config, e.g. `sensors[1].noise`).
+    #[error("{field}: {message}")]
+    Config {
+        /// Path of the setting.
+        field: String,
+        /// What is wrong and what was expected.
+        message: String,
+    },
+    /// A data file or recording could not be read.
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    /// The data are too few for the sensor's role (e.g. a trajectory of one pose).
+    #[error("sensor `{sensor}`: {message}")]
+    TooLittleData {
+        /// The sensor.
+        sensor: String,
+        /// What is missing.
+        message: String,
+    },
+    /// The data cannot be used (too few poses, non-finite values, …).
+    #[error("sensor `{sensor}`: {source}")]
+    Input {
+        /// The sensor.
+        sensor: String,
+        /// What is wrong.
+        #[source]
+        source: CalibrationInputError,
+    },
+}
+
+/// A sensor of the rig; see the module documentation.
+#[typetag::serde(tag = "type")]
+pub trait Sensor: fmt::Debug + Send + Sync {
+    /// The sensor's unique name in the config (also its frame name in outputs).
+    fn name(&self) -> &str;
+
+    /// The kind of device.
+    fn kind(&self) -> SensorKind;
+
+    /// Checks the settings; `field` is this sensor's path in the config (e.g. `sensors[0]`).
+    fn check(&self, field: &str) -> Result<(), SensorError>;
+
+    /// Reads the sensor's data; relative paths are taken from `base_dir` (the config's folder).
+    fn load(&self, base_dir: &Path) -> Result<SensorData, SensorError>;
+
+    /// Adds the sensor's variables and factors for `data` to `problem`.
+    fn contribute(&self, data: &SensorData, problem: &mut CalibrationProblem) -> Result<(), SensorError>;
+}
+
+/// Checks that a setting is a finite value `> 0`.
+pub fn check_positive(field: &str, value: f64) -> Result<(), SensorError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(SensorError::Config {
+            field: field.to_string(),
+            message: format!("expected a finite value > 0, got {value}"),
+        })
+    }
+}
+
+/// Checks that a setting is a finite value `≥ 0`.
+pub fn check_non_negative(field: &str, value: f64) -> Result<(), SensorError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(SensorError::Config {
+            field: field.to_string(),
+            message: format!("expected a finite value >= 0, got {value}"),
+        })
+    }
+}

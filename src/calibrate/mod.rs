@@ -1,0 +1,7 @@
+//! The trajectory-based LiDAR-camera calibration pipeline (the paper's method, made robust):
+//! time alignment, association, closed-form initialization, two-stage / joint / sliding-window
+//! estimation and the observability analysis.
+//!
+//! * [`time_offset`]: first time offset from the cross-correlation of angular speeds.
+
+pub mod time_offset;

@@ -1,0 +1,318 @@
+//! First estimate of the time offset between two trajectories by cross-correlating their
+//! angular-speed magnitudes.
+//!
+//! # Why angular speed
+//!
+//! For a rigid rig, `‖ω_lidar(t)‖ = ‖ω_camera(t − δ)‖` whatever the extrinsic rotation (the
+//! angular velocities differ only by the rotation `R_X`) and whatever the camera scale (rotation
+//! has none): the magnitude is the one signal both trajectories share before anything is
+//! calibrated. The convention is DESIGN.md's `t_lidar = t_camera + δ`: an event at camera time
+//! `τ` is seen by the LiDAR at `τ + δ`.
+//!
+//! # Method
+//!
+//! 1. Each trajectory's angular speed `‖Log(R_kᵀ R_{k+1})‖ / (t_{k+1} − t_k)` (rad/s) at the
+//!    interval mid-times, resampled on a uniform grid of step `h` by linear interpolation and
+//!    smoothed by a centred moving average of `smoothing_s` (VO rotations are noisy).
+//! 2. For each candidate `δ = j h`, `|δ| ≤ range`, the normalized (Pearson) correlation of
+//!    `ω_L(t)` and `ω_C(t − δ)` over the grid points where both exist; candidates whose overlap
+//!    is below `min_overlap_s` are skipped.
+//! 3. The best `δ` refined by a parabola through the peak and its neighbours.
+//!
+//! The result keeps the whole correlation curve (for the report's plot), the peak value and the
+//! ratio of the best secondary peak to the main one (an ambiguity measure: periodic motion gives
+//! several similar peaks). A flat angular speed (too little rotation change) or too short an
+//! overlap is an error, not a guess.
+
+use rigcal_engine::SE3;
+
+/// Settings of [`estimate_time_offset`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct TimeOffsetSearch {
+    /// Centre of the search, seconds (a prior guess).
+    pub center_s: f64,
+    /// Half-width of the search, seconds.
+    pub range_s: f64,
+    /// Grid step `h`, seconds.
+    pub step_s: f64,
+    /// Moving-average width, seconds.
+    pub smoothing_s: f64,
+    /// Minimum overlap of the two signals for a candidate, seconds.
+    pub min_overlap_s: f64,
+}
+
+impl Default for TimeOffsetSearch {
+    fn default() -> Self {
+        Self { center_s: 0.0, range_s: 0.2, step_s: 0.002, smoothing_s: 0.05, min_overlap_s: 5.0 }
+    }
+}
+
+/// The cross-correlation estimate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TimeOffsetEstimate {
+    /// `δ` in seconds (`t_lidar = t_camera + δ`).
+    pub offset_s: f64,
+    /// Correlation at the peak (−1 … 1).
+    pub peak_correlation: f64,
+    /// Best correlation at least `4 · smoothing_s` away from the peak, relative to the peak.
+    pub secondary_peak_ratio: f64,
+    /// The curve `(δ, correlation)`.
+    pub curve: Vec<(f64, f64)>,
+}
+
+/// Why no time offset could be estimated.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum TimeOffsetError {
+    /// A setting is out of range.
+    #[error("time-offset search: {0}")]
+    BadSettings(String),
+    /// A trajectory is too short to have an angular speed.
+    #[error("the {0} trajectory has fewer than 3 poses")]
+    TooShort(&'static str),
+    /// The signals do not overlap long enough at any candidate offset.
+    #[error("the trajectories overlap for less than {min_overlap_s} s at every offset in [{lo:.3}, {hi:.3}] s")]
+    NoOverlap {
+        /// Required overlap.
+        min_overlap_s: f64,
+        /// Search start.
+        lo: f64,
+        /// Search end.
+        hi: f64,
+    },
+    /// The angular speed hardly changes: nothing to correlate.
+    #[error("the {which} angular speed is nearly constant (std {std_deg_s:.4} °/s): too little rotation change to align the trajectories in time")]
+    Flat {
+        /// Which trajectory.
+        which: &'static str,
+        /// Standard deviation of its angular speed, °/s.
+        std_deg_s: f64,
+    },
+}
+
+/// Angular speed at interval mid-times: `(t_mid, ‖ω‖)`.
+fn angular_speed(stamps: &[f64], poses: &[SE3]) -> Vec<(f64, f64)> {
+    stamps
+        .windows(2)
+        .zip(poses.windows(2))
+        .filter_map(|(t, p)| {
+            let dt = t[1] - t[0];
+            (dt > 0.0).then(|| (0.5 * (t[0] + t[1]), p[0].rotation.inverse().compose(&p[1].rotation).log().norm() / dt))
+        })
+        .collect()
+}
+
+/// A signal on the uniform grid `t0 + k h`.
+struct Gridded {
+    t0: f64,
+    h: f64,
+    values: Vec<f64>,
+}
+
+impl Gridded {
+    fn new(samples: &[(f64, f64)], h: f64, smoothing: f64) -> Option<Self> {
+        let (first, last) = (samples.first()?.0, samples.last()?.0);
+        let n = ((last - first) / h).floor() as usize + 1;
+        let mut values = Vec::with_capacity(n);
+        let mut j = 0;
+        for k in 0..n {
+            let t = first + k as f64 * h;
+            while j + 2 < samples.len() && samples[j + 1].0 < t {
+                j += 1;
+            }
+            let (a, b) = (samples[j], samples[(j + 1).min(samples.len() - 1)]);
+            let v = if b.0 > a.0 { a.1 + (b.1 - a.1) * ((t - a.0) / (b.0 - a.0)).clamp(0.0, 1.0) } else { a.1 };
+            values.push(v);
+        }
+        let half = (smoothing / h / 2.0).round() as usize;
+        if half > 0 && values.len() > 2 * half {
+            let mut prefix = vec![0.0; values.len() + 1];
+            for (i, v) in values.iter().enumerate() {
+                prefix[i + 1] = prefix[i] + v;
+            }
+            values = (0..values.len())
+                .map(|i| {
+                    let lo = i.saturating_sub(half);
+                    let hi = (i + half + 1).min(values.len());
+                    (prefix[hi] - prefix[lo]) / (hi - lo) as f64
+                })
+                .collect();
+        }
+        Some(Self { t0: first, h, values })
+    }
+
+    fn std(&self) -> f64 {
+        let n = self.values.len() as f64;
+        let mean = self.values.iter().sum::<f64>() / n;
+        (self.values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt()
+    }
+
+    fn end(&self) -> f64 {
+        self.t0 + (self.values.len().saturating_sub(1)) as f64 * self.h
+    }
+}
+
+/// Pearson correlation of `lidar(t)` and `camera(t − δ)` on the LiDAR grid; `None` when the
+/// overlap is shorter than `min_overlap`.
+fn correlation(lidar: &Gridded, camera: &Gridded, delta: f64, min_overlap: f64) -> Option<f64> {
+    // camera sample index for lidar time t: (t − δ − c.t0) / h
+    let start = (camera.t0 + delta).max(lidar.t0);
+    let end = (camera.end() + delta).min(lidar.end());
+    if end - start < min_overlap {
+        return None;
+    }
+    let h = lidar.h;
+    let k0 = ((start - lidar.t0) / h).ceil() as usize;
+    let k1 = ((end - lidar.t0) / h).floor() as usize;
+    let (mut sx, mut sy, mut sxx, mut syy, mut sxy, mut n) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    for k in k0..=k1.min(lidar.values.len() - 1) {
+        let t = lidar.t0 + k as f64 * h;
+        let u = (t - delta - camera.t0) / camera.h;
+        let i = u.floor();
+        if i < 0.0 {
+            continue;
+        }
+        let i = i as usize;
+        if i + 1 >= camera.values.len() {
+            break;
+        }
+        let f = u - i as f64;
+        let y = camera.values[i] * (1.0 - f) + camera.values[i + 1] * f;
+        let x = lidar.values[k];
+        sx += x;
+        sy += y;
+        sxx += x * x;
+        syy += y * y;
+        sxy += x * y;
+        n += 1.0;
+    }
+    if n < 3.0 {
+        return None;
+    }
+    let cov = sxy / n - sx / n * sy / n;
+    let vx = sxx / n - (sx / n).powi(2);
+    let vy = syy / n - (sy / n).powi(2);
+    (vx > 0.0 && vy > 0.0).then(|| cov / (vx * vy).sqrt())
+}
+
+/// Estimates `δ` (`t_lidar = t_camera + δ`) from the two trajectories; see the module
+/// documentation.
+pub fn estimate_time_offset(
+    lidar: (&[f64], &[SE3]),
+    camera: (&[f64], &[SE3]),
+    search: &TimeOffsetSearch,
+) -> Result<TimeOffsetEstimate, TimeOffsetError> {
+    for (name, v) in [("range_s", search.range_s), ("step_s", search.step_s), ("min_overlap_s", search.min_overlap_s)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(TimeOffsetError::BadSettings(format!("{name} must be a finite value > 0, got {v}")));
+        }
+    }
+    if !(search.center_s.is_finite() && search.smoothing_s.is_finite() && search.smoothing_s >= 0.0) {
+        return Err(TimeOffsetError::BadSettings("center_s and smoothing_s must be finite".into()));
+    }
+    if search.range_s / search.step_s > 1e6 {
+        return Err(TimeOffsetError::BadSettings("range_s / step_s exceeds 10⁶ candidates".into()));
+    }
+    if lidar.0.len() < 3 {
+        return Err(TimeOffsetError::TooShort("LiDAR"));
+    }
+    if camera.0.len() < 3 {
+        return Err(TimeOffsetError::TooShort("camera"));
+    }
+    let h = search.step_s;
+    let gl = Gridded::new(&angular_speed(lidar.0, lidar.1), h, search.smoothing_s)
+        .ok_or(TimeOffsetError::TooShort("LiDAR"))?;
+    let gc = Gridded::new(&angular_speed(camera.0, camera.1), h, search.smoothing_s)
+        .ok_or(TimeOffsetError::TooShort("camera"))?;
+    for (which, g) in [("LiDAR", &gl), ("camera", &gc)] {
+        let std = g.std();
+        if std < 1e-3f64.to_radians() {
+            return Err(TimeOffsetError::Flat { which, std_deg_s: std.to_degrees() });
+        }
+    }
+    let steps = (search.range_s / h).round() as i64;
+    let mut curve = Vec::new();
+    for j in -steps..=steps {
+        let delta = search.center_s + j as f64 * h;
+        if let Some(c) = correlation(&gl, &gc, delta, search.min_overlap_s) {
+            curve.push((delta, c));
+        }
+    }
+    let Some(best) = (0..curve.len()).max_by(|&a, &b| curve[a].1.total_cmp(&curve[b].1)) else {
+        return Err(TimeOffsetError::NoOverlap {
+            min_overlap_s: search.min_overlap_s,
+            lo: search.center_s - search.range_s,
+            hi: search.center_s + search.range_s,
+        });
+    };
+    let (d0, c0) = curve[best];
+    let mut offset = d0;
+    if best > 0 && best + 1 < curve.len() {
+        let (cm, cp) = (curve[best - 1].1, curve[best + 1].1);
+        let denom = cm - 2.0 * c0 + cp;
+        if denom < 0.0 {
+            offset = d0 + 0.5 * h * (cm - cp) / denom;
+        }
+    }
+    let exclusion = (4.0 * search.smoothing_s).max(4.0 * h);
+    let secondary =
+        curve.iter().filter(|(d, _)| (d - d0).abs() > exclusion).map(|(_, c)| *c).fold(f64::NEG_INFINITY, f64::max);
+    let secondary_peak_ratio = if secondary.is_finite() && c0 > 0.0 { secondary / c0 } else { 0.0 };
+    Ok(TimeOffsetEstimate { offset_s: offset, peak_correlation: c0, secondary_peak_ratio, curve })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+    use rigcal_engine::SO3;
+
+    /// A rotation history with varying angular speed (sum of sines on three axes).
+    fn attitude(t: f64) -> SO3 {
+        SO3::exp(&Vector3::new(
+            0.6 * (0.9 * t).sin() + 0.2 * (2.3 * t).sin(),
+            0.4 * (1.3 * t + 0.5).sin(),
+            0.8 * (0.5 * t).sin() + 0.1 * (3.1 * t).cos(),
+        ))
+    }
+
+    fn sample(t0: f64, t1: f64, rate: f64, shift: f64, extrinsic: &SO3) -> (Vec<f64>, Vec<SE3>) {
+        let n = ((t1 - t0) * rate) as usize;
+        let stamps: Vec<f64> = (0..n).map(|k| t0 + k as f64 / rate).collect();
+        // The camera at its time τ shows the attitude of true time τ + shift.
+        let poses =
+            stamps.iter().map(|&t| SE3::new(attitude(t + shift).compose(extrinsic), Vector3::zeros())).collect();
+        (stamps, poses)
+    }
+
+    #[test]
+    fn recovers_a_known_offset_across_rates_and_extrinsics() {
+        let x = SO3::exp(&Vector3::new(0.3, 1.2, -0.4));
+        for delta in [-0.093, -0.02, 0.0, 0.0137, 0.1] {
+            let (tl, pl) = sample(0.0, 60.0, 10.0, 0.0, &SO3::identity());
+            // t_lidar = t_camera + δ: camera time τ shows true time τ + δ.
+            let (tc, pc) = sample(0.5, 59.5, 30.0, delta, &x);
+            let search = TimeOffsetSearch { range_s: 0.15, ..TimeOffsetSearch::default() };
+            let e = estimate_time_offset((&tl, &pl), (&tc, &pc), &search).unwrap();
+            assert!((e.offset_s - delta).abs() < 2e-3, "δ = {delta}: got {}", e.offset_s);
+            assert!(e.peak_correlation > 0.99, "{}", e.peak_correlation);
+            assert!(e.secondary_peak_ratio < 1.0);
+        }
+    }
+
+    #[test]
+    fn flat_motion_and_no_overlap_are_errors() {
+        let stamps: Vec<f64> = (0..300).map(|k| k as f64 * 0.1).collect();
+        let still: Vec<SE3> = stamps.iter().map(|_| SE3::identity()).collect();
+        let (tl, pl) = sample(0.0, 30.0, 10.0, 0.0, &SO3::identity());
+        let e = estimate_time_offset((&tl, &pl), (&stamps, &still), &TimeOffsetSearch::default()).unwrap_err();
+        assert!(matches!(e, TimeOffsetError::Flat { which: "camera", .. }), "{e}");
+        let (tc, pc) = sample(100.0, 130.0, 30.0, 0.0, &SO3::identity());
+        let e = estimate_time_offset((&tl, &pl), (&tc, &pc), &TimeOffsetSearch::default()).unwrap_err();
+        assert!(matches!(e, TimeOffsetError::NoOverlap { .. }), "{e}");
+        let bad = TimeOffsetSearch { step_s: 0.0, ..TimeOffsetSearch::default() };
+        assert!(matches!(
+            estimate_time_offset((&tl, &pl), (&tl, &pl), &bad).unwrap_err(),
+            TimeOffsetError::BadSettings(_)
+        ));
+    }
+}

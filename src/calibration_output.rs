@@ -1,0 +1,358 @@
+//! The calibration result files: `calibration.json` (and the same content as
+//! `calibration.yaml`), a URDF joint snippet and the `static_transform_publisher` arguments.
+//!
+//! # `calibration.json`
+//!
+//! ```json
+//! {
+//!   "rigcal_version": "0.1.0",
+//!   "T_lidar_camera": { "q_xyzw": [x, y, z, w], "t_xyz_m": [x, y, z], "matrix": [[4x4 rows]] },
+//!   "parent_frame": "lidar", "child_frame": "cam0",
+//!   "time_offset_s": 0.012,            // t_lidar = t_camera + offset (DESIGN.md); null if not estimated
+//!   "time_offset_std_s": 0.0004,
+//!   "camera_scale": 2.31,              // camera units per metre; 1 for a metric camera
+//!   "camera_scale_std": 0.004,
+//!   "covariance": { "order": "...", "matrix": [[6x6]], "std_rotation_deg": [3], "std_translation_m": [3] },
+//!   "observability": { "translation_weakly_observable": false, "rotation_weakly_observable": false,
+//!                      "threshold": 0.001, "weak_directions": [] },
+//!   "extrinsics": [ { "parent_frame": ..., "child_frame": ..., "transform": {...}, ... } ]
+//! }
+//! ```
+//!
+//! The top-level fields describe the first extrinsic (the LiDAR-camera pair of a two-sensor rig);
+//! `extrinsics` lists every estimated pair with the same fields. `T_lidar_camera` maps points of
+//! the camera frame into the LiDAR frame. The covariance is that of a right perturbation
+//! `T = T̂ · Exp(δ)`, `δ = [ω; v]` in radians and metres, expressed in the child (camera) frame;
+//! the standard deviations are its square-rooted diagonal in degrees and metres. A weak direction
+//! is a unit axis in the parent (LiDAR) frame.
+//!
+//! # Atomic writing
+//!
+//! [`write_outputs`] renders every file in memory first, writes each to a temporary file in the
+//! output folder and renames them into place only when all were written, so a failure leaves no
+//! partial file. Should a rename fail part-way (a target that is a folder, say), the files of
+//! this run already renamed are removed again: no mixed set of old and new results is left.
+
+use crate::config::OutputFormat;
+use nalgebra::{Matrix4, Matrix6, Rotation3, Vector3};
+use rigcal_engine::SE3;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// A rigid transform in the three forms users ask for.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TransformOutput {
+    /// Unit quaternion `[x, y, z, w]` with `w ≥ 0`.
+    pub q_xyzw: [f64; 4],
+    /// Translation in metres.
+    pub t_xyz_m: [f64; 3],
+    /// The 4x4 homogeneous matrix, row by row.
+    pub matrix: [[f64; 4]; 4],
+}
+
+impl TransformOutput {
+    /// The three forms of `pose`.
+    pub fn from_se3(pose: &SE3) -> Self {
+        let q = pose.rotation.quaternion();
+        let sign = if q.w < 0.0 { -1.0 } else { 1.0 };
+        let m: Matrix4<f64> = pose.matrix();
+        let mut matrix = [[0.0; 4]; 4];
+        for (r, row) in matrix.iter_mut().enumerate() {
+            for (c, v) in row.iter_mut().enumerate() {
+                *v = m[(r, c)];
+            }
+        }
+        Self {
+            q_xyzw: [sign * q.i, sign * q.j, sign * q.k, sign * q.w],
+            t_xyz_m: [pose.translation.x, pose.translation.y, pose.translation.z],
+            matrix,
+        }
+    }
+
+    /// Back to SE(3) (from the quaternion and translation).
+    pub fn to_se3(&self) -> Option<SE3> {
+        let [x, y, z, w] = self.q_xyzw;
+        let r = rigcal_engine::SO3::from_quaternion_coeffs(w, x, y, z)?;
+        Some(SE3::new(r, Vector3::from(self.t_xyz_m)))
+    }
+}
+
+/// The extrinsic's covariance and per-axis standard deviations.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CovarianceOutput {
+    /// What the matrix means.
+    pub order: String,
+    /// 6x6, row by row.
+    pub matrix: [[f64; 6]; 6],
+    /// √diag of the rotation block, degrees.
+    pub std_rotation_deg: [f64; 3],
+    /// √diag of the translation block, metres.
+    pub std_translation_m: [f64; 3],
+}
+
+impl CovarianceOutput {
+    /// From a 6x6 covariance in `[ω; v]` order.
+    pub fn from_matrix(cov: &Matrix6<f64>) -> Self {
+        let mut matrix = [[0.0; 6]; 6];
+        for (r, row) in matrix.iter_mut().enumerate() {
+            for (c, v) in row.iter_mut().enumerate() {
+                *v = cov[(r, c)];
+            }
+        }
+        let sd = |i: usize| cov[(i, i)].max(0.0).sqrt();
+        Self {
+            order: "[omega_x, omega_y, omega_z, v_x, v_y, v_z]: right perturbation T = T_hat * Exp(delta) in the child frame; rad and m".into(),
+            matrix,
+            std_rotation_deg: [sd(0).to_degrees(), sd(1).to_degrees(), sd(2).to_degrees()],
+            std_translation_m: [sd(3), sd(4), sd(5)],
+        }
+    }
+}
+
+/// A direction the data do not determine.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WeakDirection {
+    /// `rotation` or `translation`.
+    pub kind: String,
+    /// Unit axis in the parent (LiDAR) frame.
+    pub axis_parent: [f64; 3],
+    /// The information eigenvalue along it, relative to the largest of its block.
+    pub relative_information: f64,
+    /// Whether the estimate along it was held at its prior / initial value.
+    pub held_at_prior: bool,
+}
+
+/// Observability of one extrinsic.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ObservabilityOutput {
+    /// Whether some translation direction is weak (e.g. along the rotation axis of planar motion).
+    pub translation_weakly_observable: bool,
+    /// Whether some rotation direction is weak (too little rotation).
+    pub rotation_weakly_observable: bool,
+    /// The relative information threshold used.
+    pub threshold: f64,
+    /// The weak directions.
+    pub weak_directions: Vec<WeakDirection>,
+}
+
+/// One estimated extrinsic `T_parent_child` with its time offset and scale.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExtrinsicOutput {
+    /// Parent frame (the reference sensor, e.g. the LiDAR).
+    pub parent_frame: String,
+    /// Child frame (the target sensor, e.g. the camera).
+    pub child_frame: String,
+    /// `T_parent_child`.
+    pub transform: TransformOutput,
+    /// `t_parent = t_child + offset`, seconds; `None` when not estimated.
+    pub time_offset_s: Option<f64>,
+    /// Its standard deviation, seconds.
+    pub time_offset_std_s: Option<f64>,
+    /// Camera scale (child units per metre); 1 for a metric child.
+    pub camera_scale: f64,
+    /// Its standard deviation.
+    pub camera_scale_std: Option<f64>,
+    /// Covariance of the transform.
+    pub covariance: CovarianceOutput,
+    /// Observability.
+    pub observability: ObservabilityOutput,
+}
+
+/// The content of `calibration.json`; see the module documentation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationOutput {
+    /// The version of rigcal that wrote it.
+    pub rigcal_version: String,
+    /// The first extrinsic's transform.
+    #[serde(rename = "T_lidar_camera")]
+    pub t_lidar_camera: TransformOutput,
+    /// Its parent frame.
+    pub parent_frame: String,
+    /// Its child frame.
+    pub child_frame: String,
+    /// Its time offset.
+    pub time_offset_s: Option<f64>,
+    /// Its time offset's standard deviation.
+    pub time_offset_std_s: Option<f64>,
+    /// Its camera scale.
+    pub camera_scale: f64,
+    /// Its scale's standard deviation.
+    pub camera_scale_std: Option<f64>,
+    /// Its covariance.
+    pub covariance: CovarianceOutput,
+    /// Its observability.
+    pub observability: ObservabilityOutput,
+    /// Every extrinsic.
+    pub extrinsics: Vec<ExtrinsicOutput>,
+}
+
+/// Writing the result files failed.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// There is no extrinsic to write.
+    #[error("no extrinsic to write")]
+    Empty,
+    /// Rendering a format failed.
+    #[error("cannot render {format}: {message}")]
+    Render {
+        /// The format.
+        format: &'static str,
+        /// Why.
+        message: String,
+    },
+    /// The folder or a file could not be written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The operating-system error.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+impl CalibrationOutput {
+    /// The output for `extrinsics` (the first is the top-level one).
+    pub fn new(extrinsics: Vec<ExtrinsicOutput>) -> Result<Self, OutputError> {
+        let first = extrinsics.first().ok_or(OutputError::Empty)?.clone();
+        Ok(Self {
+            rigcal_version: env!("CARGO_PKG_VERSION").to_string(),
+            t_lidar_camera: first.transform,
+            parent_frame: first.parent_frame,
+            child_frame: first.child_frame,
+            time_offset_s: first.time_offset_s,
+            time_offset_std_s: first.time_offset_std_s,
+            camera_scale: first.camera_scale,
+            camera_scale_std: first.camera_scale_std,
+            covariance: first.covariance,
+            observability: first.observability,
+            extrinsics,
+        })
+    }
+
+    /// `calibration.json` text.
+    pub fn to_json(&self) -> Result<String, OutputError> {
+        serde_json::to_string_pretty(self)
+            .map(|s| s + "\n")
+            .map_err(|e| OutputError::Render { format: "json", message: e.to_string() })
+    }
+
+    /// `calibration.yaml` text (the same fields as the JSON).
+    pub fn to_yaml(&self) -> Result<String, OutputError> {
+        serde_yaml_ng::to_string(self).map_err(|e| OutputError::Render { format: "yaml", message: e.to_string() })
+    }
+
+    /// URDF `<joint>` elements, one per extrinsic (fixed joints, `rpy` as URDF defines it:
+    /// `R = Rz(yaw) Ry(pitch) Rx(roll)`).
+    pub fn to_urdf(&self) -> Result<String, OutputError> {
+        let mut s = String::from("<!-- rigcal calibration: paste into the robot's URDF -->\n");
+        for e in &self.extrinsics {
+            let pose = e.transform.to_se3().ok_or(OutputError::Render {
+                format: "urdf",
+                message: format!("the transform {} -> {} is not a rotation", e.parent_frame, e.child_frame),
+            })?;
+            let (roll, pitch, yaw) = Rotation3::from_matrix_unchecked(pose.rotation.matrix()).euler_angles();
+            let t = pose.translation;
+            s.push_str(&format!(
+                "<joint name=\"{p}_to_{c}\" type=\"fixed\">\n  <parent link=\"{p}\"/>\n  <child link=\"{c}\"/>\n  <origin xyz=\"{} {} {}\" rpy=\"{roll} {pitch} {yaw}\"/>\n</joint>\n",
+                t.x,
+                t.y,
+                t.z,
+                p = xml_escape(&e.parent_frame),
+                c = xml_escape(&e.child_frame),
+            ));
+        }
+        Ok(s)
+    }
+
+    /// `ros2 run tf2_ros static_transform_publisher` command lines, one per extrinsic.
+    pub fn to_static_transform_publisher(&self) -> String {
+        let mut s = String::new();
+        for e in &self.extrinsics {
+            let [qx, qy, qz, qw] = e.transform.q_xyzw;
+            let [x, y, z] = e.transform.t_xyz_m;
+            s.push_str(&format!(
+                "ros2 run tf2_ros static_transform_publisher --x {x} --y {y} --z {z} --qx {qx} --qy {qy} --qz {qz} --qw {qw} --frame-id {} --child-frame-id {}\n",
+                shell_quote(&e.parent_frame),
+                shell_quote(&e.child_frame)
+            ));
+        }
+        s
+    }
+
+    /// The file name and content of `format`.
+    pub fn render(&self, format: OutputFormat) -> Result<(&'static str, String), OutputError> {
+        Ok(match format {
+            OutputFormat::Json => ("calibration.json", self.to_json()?),
+            OutputFormat::Yaml => ("calibration.yaml", self.to_yaml()?),
+            OutputFormat::Urdf => ("calibration.urdf.xml", self.to_urdf()?),
+            OutputFormat::StaticTf => ("static_transform_publisher.txt", self.to_static_transform_publisher()),
+        })
+    }
+}
+
+fn xml_escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;").replace('\'', "&apos;")
+}
+
+fn shell_quote(s: &str) -> String {
+    if !s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || "_-./:".contains(c)) {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
+}
+
+/// Writes `files` (name, content) into `folder` all-or-nothing; see the module documentation.
+/// Returns the written paths.
+pub fn write_files_atomically(folder: &Path, files: &[(String, Vec<u8>)]) -> Result<Vec<PathBuf>, OutputError> {
+    std::fs::create_dir_all(folder).map_err(|source| OutputError::Io { path: folder.to_path_buf(), source })?;
+    let mut temps: Vec<(PathBuf, PathBuf)> = Vec::new();
+    let cleanup = |temps: &[(PathBuf, PathBuf)]| {
+        for (tmp, _) in temps {
+            let _ = std::fs::remove_file(tmp);
+        }
+    };
+    for (name, content) in files {
+        let target = folder.join(name);
+        let tmp = folder.join(format!(".{name}.tmp-{}", std::process::id()));
+        let result = (|| {
+            let mut f = std::fs::File::create(&tmp)?;
+            f.write_all(content)?;
+            f.sync_all()
+        })();
+        temps.push((tmp.clone(), target));
+        if let Err(source) = result {
+            cleanup(&temps);
+            return Err(OutputError::Io { path: tmp, source });
+        }
+    }
+    let mut written: Vec<PathBuf> = Vec::new();
+    for (i, (tmp, target)) in temps.iter().enumerate() {
+        if let Err(source) = std::fs::rename(tmp, target) {
+            cleanup(&temps[i..]);
+            // Roll back: a set of result files from two different runs would be worse than none.
+            for done in &written {
+                let _ = std::fs::remove_file(done);
+            }
+            return Err(OutputError::Io { path: target.clone(), source });
+        }
+        written.push(target.clone());
+    }
+    Ok(written)
+}
+
+/// Renders `formats` of `output` and writes them into `folder` atomically.
+pub fn write_outputs(
+    folder: &Path,
+    output: &CalibrationOutput,
+    formats: &[OutputFormat],
+) -> Result<Vec<PathBuf>, OutputError> {
+    let mut files = Vec::new();
+    for f in formats {
+        let (name, content) = output.render(*f)?;
+        files.push((name.to_string(), content.into_bytes()));
+    }
+    write_files_atomically(folder, &files)
+}
