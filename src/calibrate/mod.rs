@@ -3,5 +3,8 @@
 //! estimation and the observability analysis.
 //!
 //! * [`time_offset`]: first time offset from the cross-correlation of angular speeds.
+//! * [`association`]: SE(3) interpolation of the denser trajectory at the other's stamps, gaps,
+//!   VO jumps (new map segments), motion pairs.
 
+pub mod association;
 pub mod time_offset;

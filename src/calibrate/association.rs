@@ -1,0 +1,393 @@
+//! Associating two trajectories in time, and the motion pairs `(A_i, B_i)` of the hand-eye
+//! problem.
+//!
+//! # Association
+//!
+//! The reference (LiDAR) runs on its clock `t`, the target (camera) on its clock `τ`, with
+//! `t = τ + δ` (DESIGN.md). The **denser** trajectory (smaller median period) is interpolated on
+//! the SE(3) geodesic ([`rigcal_factors::PoseSnippet`]) at the stamps of the sparser one — never
+//! nearest neighbour. A query falls back to nothing (and is counted) when it lies outside the
+//! denser trajectory, or inside an interval of it longer than `max_gap_s`: interpolating over a
+//! tracking loss would invent poses.
+//!
+//! Gaps (intervals longer than `max_gap_s`) of both trajectories are reported; stamps that do
+//! not increase strictly are an error naming the pose.
+//!
+//! # Motion pairs
+//!
+//! From the associated samples `k`, pairs `(k, k + m)` with `m` the smallest step whose time
+//! span reaches `pair_interval_s`: `A = T_ref(k)⁻¹ T_ref(k+m)`, `B = T_tgt(k)⁻¹ T_tgt(k+m)`.
+//! A pair never spans a gap or a VO segment break.
+//!
+//! # VO segments
+//!
+//! A relocalization into a new map shows as a jump of the target trajectory: one step whose
+//! translation or rotation speed exceeds `jump_factor` times the median step speed (and a floor).
+//! Each jump starts a new segment, which gets its own scale in the closed form; the pair that
+//! would span it is not formed.
+
+use rigcal_engine::SE3;
+use rigcal_factors::hand_eye_closed_form::MotionPair;
+use rigcal_factors::PoseSnippet;
+use rigcal_sensors::Trajectory;
+
+/// Settings of [`associate`] and [`motion_pairs`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct AssociationSettings {
+    /// An interval of either trajectory longer than this (seconds) is a gap.
+    pub max_gap_s: f64,
+    /// Target time span of one motion pair, seconds.
+    pub pair_interval_s: f64,
+    /// A target step faster than this factor times the median step speed is a jump.
+    pub jump_factor: f64,
+}
+
+impl Default for AssociationSettings {
+    fn default() -> Self {
+        Self { max_gap_s: 0.5, pair_interval_s: 1.0, jump_factor: 20.0 }
+    }
+}
+
+/// Which trajectory a gap belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Side {
+    /// The reference (LiDAR) trajectory.
+    Reference,
+    /// The target (camera) trajectory.
+    Target,
+}
+
+/// An interval without poses, in the reference clock.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Gap {
+    /// Whose gap.
+    pub side: Side,
+    /// Start, seconds (reference clock).
+    pub start: f64,
+    /// End, seconds (reference clock).
+    pub end: f64,
+}
+
+/// Time-associated poses of the two trajectories.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Associated {
+    /// Sample times in the reference clock.
+    pub stamps: Vec<f64>,
+    /// Reference poses at the samples.
+    pub reference: Vec<SE3>,
+    /// Target poses at the samples (target clock `τ = t − δ`).
+    pub target: Vec<SE3>,
+    /// VO segment of each sample.
+    pub segments: Vec<usize>,
+    /// Whether the step from sample `k−1` to `k` is usable (no gap, no jump); `false` for `k = 0`.
+    pub continuous: Vec<bool>,
+    /// Gaps found in either trajectory.
+    pub gaps: Vec<Gap>,
+    /// Queries dropped because they fell in a gap or outside the denser trajectory.
+    pub dropped: usize,
+    /// Which trajectory was interpolated.
+    pub interpolated: Side,
+    /// Target steps detected as relocalization jumps (index of the pose after the jump).
+    pub jumps: Vec<usize>,
+}
+
+/// The trajectories cannot be associated.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum AssociationError {
+    /// A trajectory is too short.
+    #[error("the {side:?} trajectory has {n} pose(s), at least 2 are needed")]
+    TooShort {
+        /// Which.
+        side: Side,
+        /// Its length.
+        n: usize,
+    },
+    /// Stamps do not increase strictly.
+    #[error("the {side:?} trajectory's stamp {stamp} (pose {index}) is not after the previous one, {previous}")]
+    NotIncreasing {
+        /// Which.
+        side: Side,
+        /// Pose index.
+        index: usize,
+        /// Its stamp.
+        stamp: f64,
+        /// The previous stamp.
+        previous: f64,
+    },
+    /// A stamp or pose is not finite.
+    #[error("the {side:?} trajectory's pose {index} is not finite")]
+    NonFinite {
+        /// Which.
+        side: Side,
+        /// Pose index.
+        index: usize,
+    },
+    /// No common time.
+    #[error("the trajectories do not overlap in time: the reference spans [{ref_start:.3}, {ref_end:.3}] s, the target [{tgt_start:.3}, {tgt_end:.3}] s + offset {offset} s")]
+    NoOverlap {
+        /// Reference start.
+        ref_start: f64,
+        /// Reference end.
+        ref_end: f64,
+        /// Target start (its clock).
+        tgt_start: f64,
+        /// Target end (its clock).
+        tgt_end: f64,
+        /// The offset used.
+        offset: f64,
+    },
+    /// A setting is out of range.
+    #[error("association: {0}")]
+    BadSettings(String),
+}
+
+fn check(t: &Trajectory, side: Side) -> Result<(), AssociationError> {
+    if t.len() < 2 || t.poses.len() != t.len() {
+        return Err(AssociationError::TooShort { side, n: t.len().min(t.poses.len()) });
+    }
+    for (index, (s, p)) in t.stamps.iter().zip(&t.poses).enumerate() {
+        let finite = s.is_finite()
+            && p.translation.iter().all(|v| v.is_finite())
+            && p.rotation.quaternion().coords.iter().all(|v| v.is_finite());
+        if !finite {
+            return Err(AssociationError::NonFinite { side, index });
+        }
+        if index > 0 && *s <= t.stamps[index - 1] {
+            return Err(AssociationError::NotIncreasing { side, index, stamp: *s, previous: t.stamps[index - 1] });
+        }
+    }
+    Ok(())
+}
+
+fn median_period(stamps: &[f64]) -> f64 {
+    let mut d: Vec<f64> = stamps.windows(2).map(|w| w[1] - w[0]).collect();
+    d.sort_by(f64::total_cmp);
+    d[d.len() / 2]
+}
+
+fn gaps_of(stamps: &[f64], max_gap: f64, side: Side, shift: f64) -> Vec<Gap> {
+    stamps
+        .windows(2)
+        .filter(|w| w[1] - w[0] > max_gap)
+        .map(|w| Gap { side, start: w[0] + shift, end: w[1] + shift })
+        .collect()
+}
+
+/// Indices `k` of target poses reached by a jump (step `k−1 → k` much faster than the median).
+pub fn detect_jumps(target: &Trajectory, jump_factor: f64) -> Vec<usize> {
+    let n = target.len();
+    if n < 3 {
+        return Vec::new();
+    }
+    let speeds: Vec<(f64, f64)> = (1..n)
+        .map(|k| {
+            let dt = (target.stamps[k] - target.stamps[k - 1]).max(1e-9);
+            let d = target.poses[k - 1].between(&target.poses[k]);
+            (d.translation.norm() / dt, d.rotation.log().norm() / dt)
+        })
+        .collect();
+    let median = |f: &dyn Fn(&(f64, f64)) -> f64| {
+        let mut v: Vec<f64> = speeds.iter().map(f).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (mt, mr) = (median(&|s| s.0), median(&|s| s.1));
+    // Floors: a still camera (median 0) must not make every small motion a jump.
+    let (lt, lr) = (jump_factor * mt.max(1e-3), jump_factor * mr.max(1e-3));
+    speeds.iter().enumerate().filter(|(_, (t, r))| *t > lt || *r > lr).map(|(k, _)| k + 1).collect()
+}
+
+/// Associates `target` (camera clock) with `reference` (LiDAR clock) under the offset
+/// `offset` (`t_ref = τ_target + offset`); see the module documentation.
+pub fn associate(
+    reference: &Trajectory,
+    target: &Trajectory,
+    offset: f64,
+    settings: &AssociationSettings,
+) -> Result<Associated, AssociationError> {
+    if !(settings.max_gap_s.is_finite() && settings.max_gap_s > 0.0) {
+        return Err(AssociationError::BadSettings(format!("max_gap_s must be > 0, got {}", settings.max_gap_s)));
+    }
+    if !offset.is_finite() {
+        return Err(AssociationError::BadSettings(format!("the time offset must be finite, got {offset}")));
+    }
+    check(reference, Side::Reference)?;
+    check(target, Side::Target)?;
+    let (rs, re) = (reference.stamps[0], reference.stamps[reference.len() - 1]);
+    let (ts, te) = (target.stamps[0], target.stamps[target.len() - 1]);
+    if ts + offset >= re || te + offset <= rs {
+        return Err(AssociationError::NoOverlap { ref_start: rs, ref_end: re, tgt_start: ts, tgt_end: te, offset });
+    }
+    let jumps = detect_jumps(target, settings.jump_factor);
+    let segment_of_target = |k: usize| jumps.iter().filter(|&&j| j <= k).count();
+    let mut gaps = gaps_of(&reference.stamps, settings.max_gap_s, Side::Reference, 0.0);
+    gaps.extend(gaps_of(&target.stamps, settings.max_gap_s, Side::Target, offset));
+    let in_gap = |t: f64, side: Side| gaps.iter().any(|g| g.side == side && t > g.start && t < g.end);
+    let interpolate_target = median_period(&target.stamps) <= median_period(&reference.stamps);
+    let ref_snippet = PoseSnippet::new(reference.stamps.clone(), reference.poses.clone())
+        .map_err(|e| AssociationError::BadSettings(e.to_string()))?;
+    let tgt_snippet = PoseSnippet::new(target.stamps.clone(), target.poses.clone())
+        .map_err(|e| AssociationError::BadSettings(e.to_string()))?;
+    let mut out = Associated {
+        stamps: Vec::new(),
+        reference: Vec::new(),
+        target: Vec::new(),
+        segments: Vec::new(),
+        continuous: Vec::new(),
+        gaps: Vec::new(),
+        dropped: 0,
+        interpolated: if interpolate_target { Side::Target } else { Side::Reference },
+        jumps: jumps.clone(),
+    };
+    // Index of the target interval containing τ (for segments): the pose at or before τ.
+    let target_index = |tau: f64| target.stamps.partition_point(|&s| s <= tau).saturating_sub(1);
+    let mut previous_ok = false;
+    let mut previous_segment = usize::MAX;
+    let queries: Vec<f64> =
+        if interpolate_target { reference.stamps.clone() } else { target.stamps.iter().map(|s| s + offset).collect() };
+    for (q_index, &t) in queries.iter().enumerate() {
+        let tau = t - offset;
+        let usable =
+            !in_gap(t, Side::Reference) && !in_gap(t, Side::Target) && ref_snippet.covers(t) && tgt_snippet.covers(tau);
+        if !usable {
+            out.dropped += 1;
+            previous_ok = false;
+            continue;
+        }
+        let (r, c) = if interpolate_target {
+            (
+                reference.poses[q_index],
+                tgt_snippet.pose_at(tau).map_err(|e| AssociationError::BadSettings(e.to_string()))?,
+            )
+        } else {
+            (ref_snippet.pose_at(t).map_err(|e| AssociationError::BadSettings(e.to_string()))?, target.poses[q_index])
+        };
+        // The segment of the camera pose: the one of the target pose at or before τ (an
+        // interpolated pose across a jump step belongs to neither: drop it).
+        let k = target_index(tau);
+        if interpolate_target && jumps.contains(&(k + 1)) && target.stamps[k] < tau {
+            out.dropped += 1;
+            previous_ok = false;
+            continue;
+        }
+        let segment = segment_of_target(k);
+        out.continuous.push(previous_ok && segment == previous_segment);
+        out.stamps.push(t);
+        out.reference.push(r);
+        out.target.push(c);
+        out.segments.push(segment);
+        previous_ok = true;
+        previous_segment = segment;
+    }
+    out.gaps = gaps;
+    Ok(out)
+}
+
+/// The motion pairs of associated samples; see the module documentation. Also returns, per pair,
+/// the sample indices `(k, k + m)`.
+pub fn motion_pairs(associated: &Associated, settings: &AssociationSettings) -> (Vec<MotionPair>, Vec<(usize, usize)>) {
+    let n = associated.stamps.len();
+    let mut pairs = Vec::new();
+    let mut index = Vec::new();
+    let mut k = 0;
+    while k < n {
+        // The smallest m reaching the interval over continuous steps.
+        let mut j = k;
+        let mut ok = false;
+        while j + 1 < n && associated.continuous[j + 1] {
+            j += 1;
+            if associated.stamps[j] - associated.stamps[k] >= settings.pair_interval_s {
+                ok = true;
+                break;
+            }
+        }
+        if ok {
+            pairs.push(MotionPair {
+                lidar: associated.reference[k].between(&associated.reference[j]),
+                camera: associated.target[k].between(&associated.target[j]),
+                segment: associated.segments[k],
+            });
+            index.push((k, j));
+            k = j;
+        } else {
+            // Skip to the next continuous run.
+            k = j + 1;
+        }
+    }
+    (pairs, index)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+    use rigcal_engine::SO3;
+
+    fn pose(t: f64) -> SE3 {
+        SE3::new(
+            SO3::exp(&Vector3::new(0.3 * (0.7 * t).sin(), 0.2 * (1.1 * t).cos(), 0.5 * t)),
+            Vector3::new(t, (0.5 * t).sin(), 0.1 * t),
+        )
+    }
+
+    fn traj(t0: f64, t1: f64, rate: f64, shift: f64) -> Trajectory {
+        let n = ((t1 - t0) * rate) as usize;
+        let stamps: Vec<f64> = (0..n).map(|k| t0 + k as f64 / rate).collect();
+        let poses = stamps.iter().map(|&t| pose(t + shift)).collect();
+        Trajectory { stamps, poses, ..Trajectory::default() }
+    }
+
+    #[test]
+    fn interpolates_the_denser_trajectory_at_the_sparser_stamps() {
+        let lidar = traj(0.0, 20.0, 10.0, 0.0);
+        // camera at 30 Hz with δ = 0.05: camera time τ shows true time τ + δ
+        let camera = traj(0.3, 19.7, 30.0, 0.05);
+        let a = associate(&lidar, &camera, 0.05, &AssociationSettings::default()).unwrap();
+        assert_eq!(a.interpolated, Side::Target);
+        assert!(a.gaps.is_empty() && a.jumps.is_empty());
+        for (k, &t) in a.stamps.iter().enumerate() {
+            // geodesic interpolation of a smooth motion at 30 Hz: close to the true pose
+            let err = a.target[k].between(&pose(t)).log().norm();
+            assert!(err < 2e-3, "sample {k}: {err}");
+        }
+        let (pairs, _) = motion_pairs(&a, &AssociationSettings::default());
+        assert!(pairs.len() > 15);
+    }
+
+    #[test]
+    fn gaps_jumps_and_bad_stamps_are_reported() {
+        let lidar = traj(0.0, 20.0, 10.0, 0.0);
+        let mut camera = traj(0.0, 20.0, 30.0, 0.0);
+        // tracking loss: remove 8–9.5 s
+        let keep: Vec<usize> = (0..camera.len()).filter(|&k| !(8.0..9.5).contains(&camera.stamps[k])).collect();
+        camera.stamps = keep.iter().map(|&k| camera.stamps[k]).collect();
+        camera.poses = keep.iter().map(|&k| camera.poses[k]).collect();
+        // relocalization into a new map at 14 s: everything after is moved far away
+        let jump = SE3::new(SO3::exp(&Vector3::new(0.0, 0.0, 2.0)), Vector3::new(50.0, -20.0, 3.0));
+        for k in 0..camera.len() {
+            if camera.stamps[k] >= 14.0 {
+                camera.poses[k] = jump.compose(&camera.poses[k]);
+            }
+        }
+        let a = associate(&lidar, &camera, 0.0, &AssociationSettings::default()).unwrap();
+        assert_eq!(a.gaps.len(), 1);
+        assert_eq!(a.gaps[0].side, Side::Target);
+        assert_eq!(a.jumps.len(), 1);
+        assert!(a.segments.contains(&1));
+        let (pairs, idx) = motion_pairs(&a, &AssociationSettings::default());
+        for (p, (i, j)) in pairs.iter().zip(&idx) {
+            assert!(!(a.stamps[*i] < 9.5 && a.stamps[*j] > 8.0), "pair spans the gap");
+            assert_eq!(a.segments[*i], a.segments[*j]);
+            assert!(p.camera.translation.norm() < 5.0, "pair spans the jump");
+        }
+        let mut bad = lidar.clone();
+        bad.stamps[5] = bad.stamps[4];
+        let e = associate(&bad, &camera, 0.0, &AssociationSettings::default()).unwrap_err();
+        assert!(matches!(e, AssociationError::NotIncreasing { index: 5, .. }), "{e}");
+        let far = traj(100.0, 120.0, 30.0, 0.0);
+        assert!(matches!(
+            associate(&lidar, &far, 0.0, &AssociationSettings::default()).unwrap_err(),
+            AssociationError::NoOverlap { .. }
+        ));
+    }
+}
