@@ -17,6 +17,7 @@ pub mod between_se3;
 pub mod board_pnp;
 pub mod camera_model;
 pub mod chordal_initialization;
+pub mod directional_prior_se3;
 pub mod g2o;
 pub mod hand_eye;
 pub mod hand_eye_closed_form;

@@ -5,6 +5,9 @@
 //! * [`time_offset`]: first time offset from the cross-correlation of angular speeds.
 //! * [`association`]: SE(3) interpolation of the denser trajectory at the other's stamps, gaps,
 //!   VO jumps (new map segments), motion pairs.
+//! * [`refine`]: nonlinear hand-eye with scale and time offset, marginal covariance, weak
+//!   directions held.
 
 pub mod association;
+pub mod refine;
 pub mod time_offset;

@@ -1,0 +1,546 @@
+//! Nonlinear hand-eye refinement with uncertainty and observability: the extrinsic
+//! `X = T_lidar_camera`, one camera scale per VO segment and the time offset, from motion pairs,
+//! with a robust kernel; then the information of `X`, its weak directions (held at the prior /
+//! initial value rather than filled with noise), and the marginal covariance.
+//!
+//! # Problem
+//!
+//! One [`HandEyeFactor`] per motion pair `(t_a, t_b)` (reference clock): the LiDAR motion
+//! `A = T_L(t_a)⁻¹ T_L(t_b)` and either the camera motion interpolated at `t − δ` (time offset
+//! estimated: the factor holds the camera poses around the pair and differentiates through
+//! the interpolation) or the fixed camera motion at `t − δ₀`. Motion covariances come from the
+//! per-pose noise: for `A = T_a⁻¹ T_b` with independent right perturbations of `T_a`, `T_b`,
+//! `Σ_A = Ad(A⁻¹) Σ_a Ad(A⁻¹)ᵀ + Σ_b`. The factors' noise is re-propagated at the estimate
+//! and the problem solved again (two rounds).
+//!
+//! # Observability
+//!
+//! At the solution, `H = Σ JᵀWJ` over the factors (whitened), and the information of `X` is the
+//! Schur complement `H_XX − H_Xo H_oo⁺ H_oX` (scale and offset eliminated). Its rotation and
+//! translation blocks (conditioned on each other) are eigen-decomposed separately (units
+//! differ): a direction is **weak** when its eigenvalue is below `observability_threshold`
+//! times the block's largest, or its standard deviation `1/√λ` exceeds the absolute limit
+//! (`max_rotation_std`, `max_translation_std`). Weak directions are reported as LiDAR-frame axes
+//! (`R_X d`) and held at the prior mean (or the initial value) by a
+//! [`DirectionalPriorSE3`] with the hold's standard deviation; the reported covariance is the
+//! one of that held problem, so the held directions show the hold's σ, not a made-up
+//! certainty.
+
+use nalgebra::{DMatrix, Matrix3, Matrix6, Vector6};
+use rigcal_engine::{
+    Factor, FactorGraph, Key, Optimizer, RobustKernel, SolverOptions, Values, Variable, VectorVariable, SE3,
+};
+use rigcal_factors::directional_prior_se3::DirectionalPriorSE3;
+use rigcal_factors::{HandEyeFactor, HandEyeReference, MeasuredMotion, PoseSnippet, PriorSE3};
+
+/// Key of the extrinsic.
+pub const EXTRINSIC_KEY: Key = Key(0x78_0000_0000_0000);
+/// Key of the time offset.
+pub const TIME_OFFSET_KEY: Key = Key(0x64_0000_0000_0000);
+
+/// Key of the scale of VO segment `k`.
+pub fn scale_key(k: usize) -> Key {
+    Key::symbol('s', k as u64)
+}
+
+/// Settings of [`refine`].
+#[derive(Clone, Debug)]
+pub struct RefineSettings {
+    /// Estimate one scale per segment (else the camera is metric).
+    pub estimate_scale: bool,
+    /// Estimate the time offset.
+    pub estimate_time_offset: bool,
+    /// Robust kernel on the hand-eye factors.
+    pub robust: Option<RobustKernel>,
+    /// Per-pose LiDAR noise `[ω; v]` (rad², m²), used where the trajectory has no covariances.
+    pub lidar_pose_covariance: Matrix6<f64>,
+    /// Per-pose camera noise `[ω; v]` (rad², camera units²).
+    pub camera_pose_covariance: Matrix6<f64>,
+    /// Relative information threshold for weak directions.
+    pub observability_threshold: f64,
+    /// Absolute limits: a direction whose σ exceeds them is weak (rad, m).
+    pub max_rotation_std: f64,
+    /// See `max_rotation_std`.
+    pub max_translation_std: f64,
+    /// σ of the hold on weak rotation / translation directions (rad, m).
+    pub hold_rotation_std: f64,
+    /// See `hold_rotation_std`.
+    pub hold_translation_std: f64,
+    /// χ² (6 dof) above which a pair counts as an outlier at the solution.
+    pub outlier_chi2: f64,
+    /// Extra camera time kept around each pair for the time offset to move in, seconds.
+    pub time_margin_s: f64,
+    /// Solver options.
+    pub solver: SolverOptions,
+}
+
+impl Default for RefineSettings {
+    fn default() -> Self {
+        let cov = |r: f64, t: f64| Matrix6::from_diagonal(&Vector6::new(r * r, r * r, r * r, t * t, t * t, t * t));
+        Self {
+            estimate_scale: true,
+            estimate_time_offset: true,
+            robust: Some(RobustKernel::Huber(1.345)),
+            lidar_pose_covariance: cov(0.05f64.to_radians(), 0.005),
+            camera_pose_covariance: cov(0.1f64.to_radians(), 0.01),
+            observability_threshold: 1e-3,
+            max_rotation_std: 2.0f64.to_radians(),
+            max_translation_std: 0.1,
+            hold_rotation_std: 1e-3f64.to_radians(),
+            hold_translation_std: 1e-4,
+            outlier_chi2: 16.81,
+            time_margin_s: 0.3,
+            solver: SolverOptions { function_tolerance: 1e-12, max_iterations: 100, ..SolverOptions::default() },
+        }
+    }
+}
+
+/// One motion pair for the refinement: reference-clock stamps and VO segment.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairStamps {
+    /// Start, reference clock.
+    pub t_a: f64,
+    /// End, reference clock.
+    pub t_b: f64,
+    /// VO segment.
+    pub segment: usize,
+}
+
+/// A weak direction of the extrinsic.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WeakDirection {
+    /// `true` for rotation, `false` for translation.
+    pub rotation: bool,
+    /// Unit axis in the LiDAR (parent) frame.
+    pub axis_lidar: [f64; 3],
+    /// Eigenvalue relative to the block's largest.
+    pub relative_information: f64,
+    /// σ along it before the hold (rad or m; infinite when the information is zero).
+    pub std_before_hold: f64,
+}
+
+/// The refined calibration.
+#[derive(Clone, Debug)]
+pub struct Refined {
+    /// `X = T_lidar_camera`.
+    pub extrinsic: SE3,
+    /// Scale per segment.
+    pub scales: Vec<f64>,
+    /// Time offset `δ` (`t_lidar = t_camera + δ`).
+    pub time_offset: f64,
+    /// Marginal covariance of `X` (`[ω; v]`, camera frame, rad² / m²).
+    pub covariance: Matrix6<f64>,
+    /// σ of each scale.
+    pub scale_std: Vec<f64>,
+    /// σ of the offset, when estimated.
+    pub time_offset_std: Option<f64>,
+    /// Inlier flag per pair (χ² below the threshold at the solution).
+    pub inliers: Vec<bool>,
+    /// Weak directions (held).
+    pub weak: Vec<WeakDirection>,
+    /// Eigenvalues of the rotation and translation information blocks (before any hold).
+    pub information_eigenvalues: ([f64; 3], [f64; 3]),
+    /// Final cost.
+    pub final_cost: f64,
+    /// Iterations of the last round.
+    pub iterations: usize,
+}
+
+/// The refinement failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RefineError {
+    /// A factor could not be built (non-finite input, bad covariance, interpolation outside).
+    #[error("motion pair {pair}: {message}")]
+    Pair {
+        /// The pair.
+        pair: usize,
+        /// Why.
+        message: String,
+    },
+    /// The engine failed.
+    #[error(transparent)]
+    Engine(#[from] rigcal_engine::EngineError),
+    /// Too few pairs.
+    #[error("the refinement needs at least 3 motion pairs, got {0}")]
+    TooFewPairs(usize),
+}
+
+fn motion_covariance(motion: &SE3, cov_a: &Matrix6<f64>, cov_b: &Matrix6<f64>) -> Matrix6<f64> {
+    let ad = motion.inverse().adjoint();
+    let c = ad * cov_a * ad.transpose() + cov_b;
+    (c + c.transpose()) * 0.5
+}
+
+/// The inputs of [`refine`].
+pub struct RefineInput<'a> {
+    /// The LiDAR trajectory (reference clock), with per-pose covariances if known.
+    pub lidar: &'a PoseSnippet,
+    /// Per-pose LiDAR covariances (same length as `lidar`), if known.
+    pub lidar_covariances: Option<&'a [Matrix6<f64>]>,
+    /// The camera trajectory (camera clock).
+    pub camera: &'a PoseSnippet,
+    /// The motion pairs.
+    pub pairs: &'a [PairStamps],
+    /// Initial extrinsic.
+    pub extrinsic: SE3,
+    /// Initial scales per segment.
+    pub scales: &'a [f64],
+    /// Initial time offset.
+    pub time_offset: f64,
+    /// Prior on the extrinsic (mean and covariance), also the value weak directions are held at.
+    pub prior: Option<(SE3, Matrix6<f64>)>,
+}
+
+fn lidar_cov_at(input: &RefineInput, settings: &RefineSettings, t: f64) -> Matrix6<f64> {
+    match input.lidar_covariances {
+        Some(c) => {
+            let i = input.lidar.stamps().partition_point(|&s| s < t).min(c.len().saturating_sub(1));
+            c[i]
+        }
+        None => settings.lidar_pose_covariance,
+    }
+}
+
+fn build_factors(
+    input: &RefineInput,
+    settings: &RefineSettings,
+    values: &Values,
+) -> Result<Vec<HandEyeFactor>, RefineError> {
+    let x = *values.get::<SE3>(EXTRINSIC_KEY).unwrap_or(&input.extrinsic);
+    let delta = values.get::<VectorVariable>(TIME_OFFSET_KEY).map(|v| v.0[0]).unwrap_or(input.time_offset);
+    let mut out = Vec::with_capacity(input.pairs.len());
+    for (i, p) in input.pairs.iter().enumerate() {
+        let err = |m: String| RefineError::Pair { pair: i, message: m };
+        let la = input.lidar.pose_at(p.t_a).map_err(|e| err(e.to_string()))?;
+        let lb = input.lidar.pose_at(p.t_b).map_err(|e| err(e.to_string()))?;
+        let a = la.between(&lb);
+        let cov_a = motion_covariance(&a, &lidar_cov_at(input, settings, p.t_a), &lidar_cov_at(input, settings, p.t_b));
+        let cam_cov_pose = settings.camera_pose_covariance;
+        let scale = if settings.estimate_scale {
+            values.get::<VectorVariable>(scale_key(p.segment)).map(|v| v.0[0]).unwrap_or(1.0)
+        } else {
+            1.0
+        };
+        let reference = HandEyeReference::new(x, scale, delta);
+        let scale_k = settings.estimate_scale.then(|| scale_key(p.segment));
+        let f = if settings.estimate_time_offset {
+            let window = input
+                .camera
+                .window(
+                    (p.t_a - delta - settings.time_margin_s).max(input.camera.start()),
+                    (p.t_b - delta + settings.time_margin_s).min(input.camera.end()),
+                )
+                .map_err(|e| err(e.to_string()))?;
+            let cb = input.camera.pose_at(p.t_b - delta).map_err(|e| err(e.to_string()))?;
+            let ca = input.camera.pose_at(p.t_a - delta).map_err(|e| err(e.to_string()))?;
+            let cov_b = motion_covariance(&ca.between(&cb), &cam_cov_pose, &cam_cov_pose);
+            HandEyeFactor::with_time_offset(
+                EXTRINSIC_KEY,
+                scale_k,
+                TIME_OFFSET_KEY,
+                MeasuredMotion::new(a, cov_a),
+                [p.t_a, p.t_b],
+                window,
+                cov_b,
+                reference,
+            )
+        } else {
+            let ca = input.camera.pose_at(p.t_a - delta).map_err(|e| err(e.to_string()))?;
+            let cb = input.camera.pose_at(p.t_b - delta).map_err(|e| err(e.to_string()))?;
+            let b = ca.between(&cb);
+            let cov_b = motion_covariance(&b, &cam_cov_pose, &cam_cov_pose);
+            match scale_k {
+                Some(s) => HandEyeFactor::with_scale(
+                    EXTRINSIC_KEY,
+                    s,
+                    MeasuredMotion::new(a, cov_a),
+                    MeasuredMotion::new(b, cov_b),
+                    reference,
+                ),
+                None => HandEyeFactor::new(
+                    EXTRINSIC_KEY,
+                    MeasuredMotion::new(a, cov_a),
+                    MeasuredMotion::new(b, cov_b),
+                    reference,
+                ),
+            }
+        }
+        .map_err(|e| err(e.to_string()))?;
+        out.push(match settings.robust {
+            Some(k) => f.with_robust(k),
+            None => f,
+        });
+    }
+    Ok(out)
+}
+
+/// `H = Σ JᵀWJ` of `factors` over `keys` (dims from `values`), robust kernels ignored.
+fn information(factors: &[&dyn Factor], values: &Values, keys: &[Key]) -> DMatrix<f64> {
+    let dims: Vec<usize> = keys.iter().map(|k| values.get_dyn(*k).map(|v| v.dim()).unwrap_or(0)).collect();
+    let offsets: Vec<usize> = dims
+        .iter()
+        .scan(0, |o, d| {
+            let r = *o;
+            *o += d;
+            Some(r)
+        })
+        .collect();
+    let n: usize = dims.iter().sum();
+    let mut h = DMatrix::zeros(n, n);
+    for f in factors {
+        let vars: Option<Vec<&dyn Variable>> = f.keys().iter().map(|k| values.get_dyn(*k)).collect();
+        let Some(vars) = vars else { continue };
+        let cols: usize = vars.iter().map(|v| v.dim()).sum();
+        let m = f.residual_dim();
+        let mut r = vec![0.0; m];
+        let mut j = DMatrix::zeros(m, cols);
+        if f.evaluate(&vars, &mut r, Some(j.as_view_mut())).is_err() {
+            continue;
+        }
+        f.noise_model().whiten_jacobian(j.as_view_mut());
+        // Scatter into H.
+        let mut map = Vec::with_capacity(cols);
+        for (key, v) in f.keys().iter().zip(&vars) {
+            let pos = keys.iter().position(|k| k == key);
+            for d in 0..v.dim() {
+                map.push(pos.map(|p| offsets[p] + d));
+            }
+        }
+        let jtj = j.transpose() * &j;
+        for (a, ia) in map.iter().enumerate() {
+            let Some(ia) = ia else { continue };
+            for (b, ib) in map.iter().enumerate() {
+                let Some(ib) = ib else { continue };
+                h[(*ia, *ib)] += jtj[(a, b)];
+            }
+        }
+    }
+    h
+}
+
+/// Schur complement of the first 6 rows/columns of `h` (pseudo-inverse of the rest).
+fn extrinsic_information(h: &DMatrix<f64>) -> Matrix6<f64> {
+    let n = h.nrows();
+    let hxx = h.view((0, 0), (6, 6)).into_owned();
+    if n == 6 {
+        return Matrix6::from_iterator(hxx.iter().cloned());
+    }
+    let hxo = h.view((0, 6), (6, n - 6)).into_owned();
+    let hoo = h.view((6, 6), (n - 6, n - 6)).into_owned();
+    let pinv =
+        hoo.clone().pseudo_inverse(1e-12 * hoo.norm().max(1e-300)).unwrap_or_else(|_| DMatrix::zeros(n - 6, n - 6));
+    let s = hxx - &hxo * pinv * hxo.transpose();
+    let s = (&s + s.transpose()) * 0.5;
+    Matrix6::from_iterator(s.iter().cloned())
+}
+
+/// A tangent direction of one block with its relative eigenvalue and σ.
+type BlockDirection = (nalgebra::Vector3<f64>, f64, f64);
+
+/// Weak directions of one 3x3 information block (rotation or translation, conditioned on the
+/// other), as tangent directions with their relative eigenvalues and σ.
+fn weak_in_block(block: &Matrix3<f64>, threshold: f64, max_std: f64) -> (Vec<BlockDirection>, [f64; 3]) {
+    let eig = block.symmetric_eigen();
+    let max = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
+    let mut ev = [eig.eigenvalues[0], eig.eigenvalues[1], eig.eigenvalues[2]];
+    ev.sort_by(|a, b| b.total_cmp(a));
+    let mut weak = Vec::new();
+    for i in 0..3 {
+        let l = eig.eigenvalues[i].max(0.0);
+        let rel = if max > 0.0 { l / max } else { 0.0 };
+        let std = if l > 0.0 { 1.0 / l.sqrt() } else { f64::INFINITY };
+        if rel < threshold || std > max_std {
+            weak.push((eig.eigenvectors.column(i).into_owned(), rel, std));
+        }
+    }
+    (weak, ev)
+}
+
+fn solve_rounds(
+    input: &RefineInput,
+    settings: &RefineSettings,
+    mut values: Values,
+    holds: &[DirectionalPriorSE3],
+) -> Result<(Values, Vec<HandEyeFactor>, f64, usize), RefineError> {
+    let mut factors = build_factors(input, settings, &values)?;
+    let mut cost = 0.0;
+    let mut iterations = 0;
+    for _round in 0..2 {
+        let mut graph = FactorGraph::new();
+        for f in &factors {
+            graph.add(f.clone());
+        }
+        if let Some((mean, cov)) = &input.prior {
+            let noise = rigcal_engine::NoiseModel::from_covariance(&DMatrix::from_column_slice(6, 6, cov.as_slice()))
+                .map_err(|e| RefineError::Pair { pair: 0, message: format!("prior covariance: {e}") })?;
+            graph.add(PriorSE3::new(EXTRINSIC_KEY, *mean, noise));
+        }
+        for h in holds {
+            graph.add(h.clone());
+        }
+        let mut opt = Optimizer::new(&graph, &values, &[], settings.solver.clone())?;
+        let summary = opt.run()?.clone();
+        cost = summary.final_cost;
+        iterations = summary.iterations;
+        values = opt.values();
+        factors = build_factors(input, settings, &values)?;
+    }
+    Ok((values, factors, cost, iterations))
+}
+
+/// Refines the extrinsic, scales and time offset; see the module documentation.
+pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined, RefineError> {
+    if input.pairs.len() < 3 {
+        return Err(RefineError::TooFewPairs(input.pairs.len()));
+    }
+    let segments = input.pairs.iter().map(|p| p.segment + 1).max().unwrap_or(1);
+    let mut values = Values::new();
+    values.insert(EXTRINSIC_KEY, input.extrinsic)?;
+    let mut keys = vec![EXTRINSIC_KEY];
+    if settings.estimate_scale {
+        for k in 0..segments {
+            let s = input.scales.get(k).copied().filter(|s| s.is_finite() && *s > 0.0).unwrap_or(1.0);
+            values.insert(scale_key(k), VectorVariable::scalar(s))?;
+            keys.push(scale_key(k));
+        }
+    }
+    if settings.estimate_time_offset {
+        values.insert(TIME_OFFSET_KEY, VectorVariable::scalar(input.time_offset))?;
+        keys.push(TIME_OFFSET_KEY);
+    }
+    let (values, factors, cost0, iterations0) = solve_rounds(input, settings, values, &[])?;
+
+    // Observability at the solution, before any hold (the prior, if any, counts as data).
+    let mut dyn_factors: Vec<&dyn Factor> = factors.iter().map(|f| f as &dyn Factor).collect();
+    let prior_factor;
+    if let Some((mean, cov)) = &input.prior {
+        let noise = rigcal_engine::NoiseModel::from_covariance(&DMatrix::from_column_slice(6, 6, cov.as_slice()))
+            .map_err(|e| RefineError::Pair { pair: 0, message: format!("prior covariance: {e}") })?;
+        prior_factor = PriorSE3::new(EXTRINSIC_KEY, *mean, noise);
+        dyn_factors.push(&prior_factor);
+    }
+    let h = information(&dyn_factors, &values, &keys);
+    let info_x = extrinsic_information(&h);
+    // Conditional blocks: rotation given translation and vice versa.
+    let cond = |a: usize, b: usize| -> Matrix3<f64> {
+        let haa = info_x.fixed_view::<3, 3>(a, a).into_owned();
+        let hab = info_x.fixed_view::<3, 3>(a, b).into_owned();
+        let hbb = info_x.fixed_view::<3, 3>(b, b).into_owned();
+        match hbb.try_inverse() {
+            Some(inv) if hbb.determinant().abs() > 1e-12 * hbb.norm().powi(3).max(1e-300) => {
+                haa - hab * inv * hab.transpose()
+            }
+            _ => haa,
+        }
+    };
+    let (weak_r, ev_r) = weak_in_block(&cond(0, 3), settings.observability_threshold, settings.max_rotation_std);
+    let (weak_t, ev_t) = weak_in_block(&cond(3, 0), settings.observability_threshold, settings.max_translation_std);
+    let x = *values.get::<SE3>(EXTRINSIC_KEY).unwrap_or(&input.extrinsic);
+    let mut weak = Vec::new();
+    let mut hold_dirs_r = Vec::new();
+    let mut hold_dirs_t = Vec::new();
+    for (d, rel, std) in &weak_r {
+        let axis = x.rotation.act(d).normalize();
+        weak.push(WeakDirection {
+            rotation: true,
+            axis_lidar: [axis.x, axis.y, axis.z],
+            relative_information: *rel,
+            std_before_hold: *std,
+        });
+        hold_dirs_r.push(Vector6::new(d.x, d.y, d.z, 0.0, 0.0, 0.0));
+    }
+    for (d, rel, std) in &weak_t {
+        let axis = x.rotation.act(d).normalize();
+        weak.push(WeakDirection {
+            rotation: false,
+            axis_lidar: [axis.x, axis.y, axis.z],
+            relative_information: *rel,
+            std_before_hold: *std,
+        });
+        hold_dirs_t.push(Vector6::new(0.0, 0.0, 0.0, d.x, d.y, d.z));
+    }
+    let hold_at = input.prior.map(|(m, _)| m).unwrap_or(input.extrinsic);
+    let mut holds: Vec<DirectionalPriorSE3> = Vec::new();
+    let hold_error = |m: String| RefineError::Pair { pair: 0, message: format!("hold of weak directions: {m}") };
+    if !hold_dirs_r.is_empty() {
+        holds.push(
+            DirectionalPriorSE3::new(EXTRINSIC_KEY, hold_at, &hold_dirs_r, settings.hold_rotation_std)
+                .map_err(hold_error)?,
+        );
+    }
+    if !hold_dirs_t.is_empty() {
+        holds.push(
+            DirectionalPriorSE3::new(EXTRINSIC_KEY, hold_at, &hold_dirs_t, settings.hold_translation_std)
+                .map_err(hold_error)?,
+        );
+    }
+    let (values, factors, final_cost, iterations) = if holds.is_empty() {
+        (values, factors, cost0, iterations0)
+    } else {
+        solve_rounds(input, settings, values, &holds)?
+    };
+
+    // Covariance of the final (held) problem.
+    let mut graph = FactorGraph::new();
+    for f in &factors {
+        graph.add(f.clone());
+    }
+    if let Some((mean, cov)) = &input.prior {
+        if let Ok(noise) = rigcal_engine::NoiseModel::from_covariance(&DMatrix::from_column_slice(6, 6, cov.as_slice()))
+        {
+            graph.add(PriorSE3::new(EXTRINSIC_KEY, *mean, noise));
+        }
+    }
+    for h in &holds {
+        graph.add(h.clone());
+    }
+    let mut opt = Optimizer::new(&graph, &values, &[], settings.solver.clone())?;
+    let marginal = opt.marginal_covariance(&keys)?;
+    let m = &marginal.matrix;
+    let covariance = Matrix6::from_fn(|r, c| m[(r, c)]);
+    let mut scale_std = Vec::new();
+    let mut scales = Vec::new();
+    if settings.estimate_scale {
+        for k in 0..segments {
+            scales.push(values.get::<VectorVariable>(scale_key(k)).map(|v| v.0[0]).unwrap_or(f64::NAN));
+            scale_std.push(m[(6 + k, 6 + k)].max(0.0).sqrt());
+        }
+    } else {
+        scales.push(1.0);
+    }
+    let (time_offset, time_offset_std) = if settings.estimate_time_offset {
+        let i = m.nrows() - 1;
+        (
+            values.get::<VectorVariable>(TIME_OFFSET_KEY).map(|v| v.0[0]).unwrap_or(input.time_offset),
+            Some(m[(i, i)].max(0.0).sqrt()),
+        )
+    } else {
+        (input.time_offset, None)
+    };
+    // Inliers: χ² of each pair at the solution.
+    let inliers = factors
+        .iter()
+        .map(|f| {
+            let vars: Vec<&dyn Variable> = f.keys().iter().filter_map(|k| values.get_dyn(*k)).collect();
+            let mut r = vec![0.0; 6];
+            if f.evaluate(&vars, &mut r, None).is_err() {
+                return false;
+            }
+            f.noise_model().whiten(&mut r);
+            r.iter().map(|v| v * v).sum::<f64>() < settings.outlier_chi2
+        })
+        .collect();
+    Ok(Refined {
+        extrinsic: *values.get::<SE3>(EXTRINSIC_KEY).unwrap_or(&input.extrinsic),
+        scales,
+        time_offset,
+        covariance,
+        scale_std,
+        time_offset_std,
+        inliers,
+        weak,
+        information_eigenvalues: (ev_r, ev_t),
+        final_cost,
+        iterations,
+    })
+}
