@@ -62,6 +62,24 @@ pub(crate) fn reference_with_noise(
     Ok(t)
 }
 
+/// Registers the loaded trajectory of `sensor` as a fixed reference of `problem` (shared by the
+/// trajectory-reference plugins: LiDAR and pose source).
+pub(crate) fn contribute_reference(
+    sensor: &str,
+    kind: SensorKind,
+    data: &SensorData,
+    noise: &PoseNoise,
+    problem: &mut CalibrationProblem,
+) -> Result<(), SensorError> {
+    let trajectory = data
+        .trajectory
+        .as_ref()
+        .ok_or_else(|| SensorError::Config { field: sensor.to_string(), message: "no trajectory was loaded".into() })?;
+    let reference = reference_with_noise(sensor, trajectory, noise)?;
+    problem.add_reference_trajectory(sensor, kind, reference);
+    Ok(())
+}
+
 #[typetag::serde(name = "lidar")]
 impl Sensor for Lidar {
     fn name(&self) -> &str {
@@ -82,12 +100,6 @@ impl Sensor for Lidar {
     }
 
     fn contribute(&self, data: &SensorData, problem: &mut CalibrationProblem) -> Result<(), SensorError> {
-        let trajectory = data.trajectory.as_ref().ok_or_else(|| SensorError::Config {
-            field: self.name.clone(),
-            message: "no trajectory was loaded".into(),
-        })?;
-        let reference = reference_with_noise(&self.name, trajectory, &self.noise)?;
-        problem.add_reference_trajectory(&self.name, SensorKind::Lidar, reference);
-        Ok(())
+        contribute_reference(&self.name, SensorKind::Lidar, data, &self.noise, problem)
     }
 }

@@ -10,7 +10,7 @@
 //! noise = { rotation_deg = 0.1, translation_m = 0.02 }
 //! ```
 
-use crate::plugins::lidar::reference_with_noise;
+use crate::plugins::lidar::contribute_reference;
 use crate::plugins::noise::PoseNoise;
 use crate::problem::CalibrationProblem;
 use crate::sensor::{Sensor, SensorData, SensorError, SensorKind};
@@ -50,12 +50,6 @@ impl Sensor for PoseSource {
     }
 
     fn contribute(&self, data: &SensorData, problem: &mut CalibrationProblem) -> Result<(), SensorError> {
-        let trajectory = data.trajectory.as_ref().ok_or_else(|| SensorError::Config {
-            field: self.name.clone(),
-            message: "no trajectory was loaded".into(),
-        })?;
-        let reference = reference_with_noise(&self.name, trajectory, &self.noise)?;
-        problem.add_reference_trajectory(&self.name, SensorKind::PoseSource, reference);
-        Ok(())
+        contribute_reference(&self.name, SensorKind::PoseSource, data, &self.noise, problem)
     }
 }
