@@ -68,3 +68,22 @@ fn unreadable_input_exits_2_naming_the_file() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("missing.tum"), "{err}");
 }
+
+/// A record string that declares ~4 GiB inside a 45-byte file (found by the `mcap` fuzz
+/// target): with the address space capped at 1 GB, `inspect` must still end with a clear
+/// error naming the record and field, not abort on a failed allocation.
+#[test]
+fn hostile_mcap_length_is_refused_without_allocating_it() {
+    let file = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fuzz/seeds/mcap/oom-mcap-string-length.mcap");
+    let out = Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 1000000 && exec \"$0\" inspect \"$1\"")
+        .arg(env!("CARGO_BIN_EXE_rigcal"))
+        .arg(&file)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("oom-mcap-string-length.mcap: byte 45"), "{err}");
+    assert!(err.contains("`library` declares 4294967280 bytes"), "{err}");
+}

@@ -579,6 +579,37 @@ fn mcap_without_summary_is_scanned_linearly() {
     assert_eq!(bag.read_trajectory("/pose", Some(TimeRange::log(T0 + 2.5, T0 + 6.5))).unwrap().len(), 4);
 }
 
+/// A summary Channel record whose topic declares more bytes than the record holds is not
+/// handed to the `mcap` crate (which would reserve them): the summary is set aside with a note
+/// and the messages are found by the linear scan.
+#[test]
+fn overlong_string_in_summary_falls_back_to_linear_scan() {
+    let mut w = BagWriter::in_memory(default_options()).unwrap();
+    for k in 0..10 {
+        let t = T0 + k as f64;
+        w.write("/pose", ns(t), &PoseStamped { header: Header::new(t, "map"), pose: Pose::default() }).unwrap();
+    }
+    let mut bytes = w.into_bytes().unwrap();
+    let footer = bytes.len() - 8 - 29;
+    let summary_start = u64::from_le_bytes(bytes[footer + 9..footer + 17].try_into().unwrap()) as usize;
+    let mut pos = summary_start;
+    let channel = loop {
+        assert!(pos < footer, "no Channel record in the summary");
+        let len = u64::from_le_bytes(bytes[pos + 1..pos + 9].try_into().unwrap()) as usize;
+        if bytes[pos] == 0x04 {
+            break pos;
+        }
+        pos += 9 + len;
+    };
+    // Channel body: id (2), schema id (2), topic length (4).
+    bytes[channel + 13..channel + 17].copy_from_slice(&u32::MAX.to_le_bytes());
+    let bag = Bag::from_bytes(bytes, "overlong.mcap").unwrap();
+    let note = bag.notes().iter().find(|n| n.contains("summary is unreadable")).cloned().unwrap_or_default();
+    assert!(note.contains("Channel record: `topic` declares 4294967295 bytes"), "{:?}", bag.notes());
+    assert!(note.contains(&format!("byte {channel}")), "{note}");
+    assert_eq!(bag.read_trajectory("/pose", None).unwrap().len(), 10);
+}
+
 // ---------------------------------------------------------------------------------------------
 // Corruption: errors, never panics
 // ---------------------------------------------------------------------------------------------

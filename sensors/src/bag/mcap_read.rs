@@ -23,10 +23,11 @@
 //! Nothing here panics on malformed input: every failure is a [`ReadError`] naming the file and
 //! the byte offset of the record (or chunk) concerned.
 
+use super::mcap_records::{check_record, check_summary_section};
 use super::{RawMessage, TopicInfo};
 use crate::error::ReadError;
 use mcap::records::ChunkIndex;
-use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions, MessageReadEvent, MessageReader};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::{McapError, Summary, MAGIC};
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
@@ -158,9 +159,18 @@ impl McapBag {
             notes: Vec::new(),
             from_summary: false,
         };
-        let summary = std::panic::catch_unwind(|| Summary::read(d));
+        // Lengths inside the summary records are checked first: `mcap` would reserve them.
+        let summary = match check_summary_section(d) {
+            Ok(()) => Some(std::panic::catch_unwind(|| Summary::read(d))),
+            Err((at, e)) => {
+                bag.notes
+                    .push(format!("the summary is unreadable (byte {at}: {e}): messages are found by a linear scan"));
+                None
+            }
+        };
         match summary {
-            Ok(Ok(Some(s))) => {
+            None => {}
+            Some(Ok(Ok(Some(s)))) => {
                 let has_messages = s.stats.as_ref().is_none_or(|st| st.message_count > 0);
                 let usable = !s.channels.is_empty() && !s.chunk_indexes.is_empty() || !has_messages;
                 if usable {
@@ -171,13 +181,15 @@ impl McapBag {
                     );
                 }
             }
-            Ok(Ok(None)) => {
+            Some(Ok(Ok(None))) => {
                 bag.notes.push("the file has no summary section: messages are found by a linear scan".to_string())
             }
-            Ok(Err(e)) => {
+            Some(Ok(Err(e))) => {
                 bag.notes.push(format!("the summary is unreadable ({e}): messages are found by a linear scan"))
             }
-            Err(_) => bag.notes.push("the summary is unreadable: messages are found by a linear scan".to_string()),
+            Some(Err(_)) => {
+                bag.notes.push("the summary is unreadable: messages are found by a linear scan".to_string())
+            }
         }
         bag.data = data;
         if bag.summary.is_none() {
@@ -469,26 +481,44 @@ struct ScannedMessage {
     data: Vec<u8>,
 }
 
-/// Linear scan over the whole file with the sans-io message reader (CRCs checked).
+/// Linear scan over the whole file with the sans-io linear reader (chunk CRCs checked). Every
+/// record is length-checked ([`check_record`]) before `mcap::parse_record` sees it; schemas and
+/// channels are collected here and messages linked to them.
 struct LinearScan<'a> {
-    reader: MessageReader,
+    reader: LinearReader,
     data: &'a [u8],
     pos: usize,
     path: &'a Path,
     chunks: ChunkStats,
+    /// Schema names by schema id.
+    schemas: HashMap<u16, String>,
+    /// Channels by id: topic, type name, message encoding.
     channels: BTreeMap<u16, (String, String, String)>,
+    /// Set after the DataEnd record: what follows is the summary section.
+    past_data_end: bool,
     failed: bool,
 }
 
 impl<'a> LinearScan<'a> {
     fn new(data: &'a [u8], path: &'a Path) -> Self {
-        let reader = MessageReader::new_with_options(
+        let reader = LinearReader::new_with_options(
             LinearReaderOptions::default()
                 .with_validate_chunk_crcs(true)
+                .with_emit_chunks(false)
                 .with_record_length_limit(record_limit(data.len())),
         );
         let chunks = chunk_stats_linear(data);
-        Self { reader, data, pos: 0, path, chunks, channels: BTreeMap::new(), failed: false }
+        Self {
+            reader,
+            data,
+            pos: 0,
+            path,
+            chunks,
+            schemas: HashMap::new(),
+            channels: BTreeMap::new(),
+            past_data_end: false,
+            failed: false,
+        }
     }
 
     fn declared_channels(&self) -> Vec<(u16, String, String, String)> {
@@ -498,6 +528,10 @@ impl<'a> LinearScan<'a> {
     /// The next message; a panic inside the `mcap` crate (none is known) becomes an error.
     fn next_message(&mut self) -> Result<Option<ScannedMessage>, ReadError> {
         match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.next_message_inner())) {
+            Ok(Err(e)) => {
+                self.failed = true;
+                Err(e)
+            }
             Ok(r) => r,
             Err(_) => {
                 self.failed = true;
@@ -517,48 +551,107 @@ impl<'a> LinearScan<'a> {
         loop {
             let event = match self.reader.next_event() {
                 None => return Ok(None),
-                Some(Err(e)) => {
-                    self.failed = true;
-                    let msg = match e {
-                        McapError::UnexpectedEof => format!(
+                Some(Err(McapError::UnexpectedEof)) => {
+                    return Err(ReadError::at_byte(
+                        self.path,
+                        self.pos as u64,
+                        format!(
                             "linear scan: expected more bytes, the file ({} bytes) ends inside a record \
                              (truncated or unfinished recording)",
                             self.data.len()
                         ),
-                        e => format!("linear scan: {e} (within the {} bytes read so far)", self.pos),
-                    };
-                    return Err(ReadError::at_byte(self.path, self.pos as u64, msg));
+                    ))
                 }
+                Some(Err(e)) => return Err(scan_error(self.path, self.pos, e.to_string())),
                 Some(Ok(ev)) => ev,
             };
-            match event {
-                MessageReadEvent::ReadRequest(n) => {
+            let (opcode, data) = match event {
+                LinearReadEvent::ReadRequest(n) => {
                     let rest = self.data.get(self.pos..).unwrap_or(&[]);
                     let n = n.max(1).min(rest.len()).min(1 << 20);
                     let (head, _) = rest.split_at(n);
                     self.reader.insert(n).copy_from_slice(head);
                     self.reader.notify_read(n);
                     self.pos += n;
+                    continue;
                 }
-                MessageReadEvent::Message(m) => {
-                    let ch = &m.channel;
-                    let type_name = ch.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
-                    self.channels
-                        .entry(ch.id)
-                        .or_insert_with(|| (ch.topic.clone(), type_name.clone(), ch.message_encoding.clone()));
+                LinearReadEvent::Record { opcode, data } => (opcode, data),
+            };
+            let (path, pos) = (self.path, self.pos);
+            let fail = |message: String| scan_error(path, pos, message);
+            // Summary records (after DataEnd) only repeat schemas and channels and are skipped;
+            // a message there (a DataEnd misplaced inside the data) is an error, not lost data.
+            if self.past_data_end {
+                if opcode == mcap::records::op::MESSAGE {
+                    return Err(fail("message record after the DataEnd record".into()));
+                }
+                continue;
+            }
+            match opcode {
+                mcap::records::op::DATA_END => self.past_data_end = true,
+                mcap::records::op::MESSAGE => {
+                    let m = parse_message(data).ok_or_else(|| fail("message record shorter than its header".into()))?;
+                    let Some((topic, type_name, encoding)) = self.channels.get(&m.channel_id).cloned() else {
+                        return Err(fail(format!(
+                            "message on channel {} before any Channel record declares it",
+                            m.channel_id
+                        )));
+                    };
                     return Ok(Some(ScannedMessage {
-                        channel_id: ch.id,
-                        topic: ch.topic.clone(),
+                        channel_id: m.channel_id,
+                        topic,
                         type_name,
-                        encoding: ch.message_encoding.clone(),
+                        encoding,
                         log_time: m.log_time,
                         publish_time: m.publish_time,
-                        data: m.data.into_owned(),
+                        data: m.data.to_vec(),
                     }));
                 }
+                mcap::records::op::SCHEMA | mcap::records::op::CHANNEL => {
+                    check_record(opcode, data).map_err(|e| fail(e))?;
+                    match mcap::parse_record(opcode, data).map_err(|e| fail(e.to_string()))? {
+                        mcap::records::Record::Schema { header, .. } => {
+                            if header.id == 0 {
+                                return Err(fail("Schema record with the reserved id 0".into()));
+                            }
+                            self.schemas.insert(header.id, header.name);
+                        }
+                        mcap::records::Record::Channel(ch) => {
+                            let type_name = match ch.schema_id {
+                                0 => String::new(),
+                                id => self.schemas.get(&id).cloned().ok_or_else(|| {
+                                    fail(format!(
+                                        "channel {} (`{}`) names schema {id}, which no Schema record declares before it",
+                                        ch.id, ch.topic
+                                    ))
+                                })?,
+                            };
+                            let entry = (ch.topic, type_name, ch.message_encoding);
+                            match self.channels.get(&ch.id) {
+                                Some(old) if *old != entry => {
+                                    return Err(fail(format!(
+                                        "channel {} declared twice with different topics or types (`{}` and `{}`)",
+                                        ch.id, old.0, entry.0
+                                    )))
+                                }
+                                Some(_) => {}
+                                None => {
+                                    self.channels.insert(ch.id, entry);
+                                }
+                            }
+                        }
+                        _ => {}
+                    }
+                }
+                _ => check_record(opcode, data).map_err(|e| fail(e))?,
             }
         }
     }
+}
+
+/// An error of the linear scan at byte `pos`.
+fn scan_error(path: &Path, pos: usize, message: String) -> ReadError {
+    ReadError::at_byte(path, pos as u64, format!("linear scan: {message} (within the {pos} bytes read so far)"))
 }
 
 /// Counts chunk records (and their compression) by walking the top-level records; stops

@@ -47,6 +47,7 @@ pub mod image;
 pub mod imu;
 pub mod inspect;
 pub mod mcap_read;
+mod mcap_records;
 pub mod mcap_write;
 pub mod point_cloud2;
 pub mod pose;
