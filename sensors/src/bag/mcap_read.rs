@@ -608,7 +608,7 @@ impl<'a> LinearScan<'a> {
                     }));
                 }
                 mcap::records::op::SCHEMA | mcap::records::op::CHANNEL => {
-                    check_record(opcode, data).map_err(|e| fail(e))?;
+                    check_record(opcode, data).map_err(&fail)?;
                     match mcap::parse_record(opcode, data).map_err(|e| fail(e.to_string()))? {
                         mcap::records::Record::Schema { header, .. } => {
                             if header.id == 0 {
@@ -643,7 +643,7 @@ impl<'a> LinearScan<'a> {
                         _ => {}
                     }
                 }
-                _ => check_record(opcode, data).map_err(|e| fail(e))?,
+                _ => check_record(opcode, data).map_err(fail)?,
             }
         }
     }
