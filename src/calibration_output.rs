@@ -157,6 +157,39 @@ pub struct ExtrinsicOutput {
     pub covariance: CovarianceOutput,
     /// Observability.
     pub observability: ObservabilityOutput,
+    /// How the estimate was obtained (mode, pairs, inliers, warnings), when it comes from the
+    /// trajectory pipeline.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimation: Option<EstimationOutput>,
+}
+
+/// How an extrinsic was estimated: the mode, the evidence used and what was doubtful.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EstimationOutput {
+    /// `two-stage` or `joint`.
+    pub mode: String,
+    /// Whether the time offset was estimated (else it was given).
+    pub time_offset_estimated: bool,
+    /// Camera scale per VO segment (a relocalization into a new map starts one).
+    pub segment_scales: Vec<f64>,
+    /// σ per segment scale (empty for a metric camera).
+    pub segment_scale_std: Vec<f64>,
+    /// Motion pairs formed.
+    pub motion_pairs: usize,
+    /// Pairs kept by RANSAC (screw invariant and closed-form residuals).
+    pub ransac_inliers: usize,
+    /// Pairs consistent with the final estimate (χ² test).
+    pub inliers: usize,
+    /// `motion_pairs − inliers`.
+    pub outliers: usize,
+    /// VO steps in the trajectory fusion.
+    pub vo_steps: usize,
+    /// VO steps inconsistent with the LiDAR trajectory at the solution.
+    pub vo_outliers: usize,
+    /// The closed-form initial value.
+    pub initial_transform: TransformOutput,
+    /// Warnings (gaps, jumps, weak directions, weak time correlation).
+    pub warnings: Vec<String>,
 }
 
 /// The content of `calibration.json`; see the module documentation.

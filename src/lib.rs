@@ -8,6 +8,7 @@
 pub mod calibrate;
 pub mod calibration_output;
 pub mod config;
+pub mod evaluation;
 pub mod fuzzing;
 pub mod inspect;
 pub mod output;

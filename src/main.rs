@@ -8,6 +8,8 @@ use rigcal_factors::g2o::NonPositiveDefinite;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+mod handeye;
+
 #[derive(Parser)]
 #[command(name = "rigcal", version, about = "Calibrate LiDAR / camera / IMU rigs on one factor-graph engine")]
 struct Cli {
@@ -62,6 +64,42 @@ enum Command {
         #[arg(long)]
         project_information: bool,
     },
+    /// Calibrate `T_lidar_camera` from a LiDAR trajectory and a camera trajectory (no target,
+    /// no field-of-view overlap): time offset, scale, RANSAC closed form, refinement with
+    /// observability, then the two-stage (paper) or joint estimate. Writes calibration.json.
+    Handeye {
+        /// LiDAR (LiDAR-inertial odometry) trajectory `T_world_lidar`, metric.
+        #[arg(long)]
+        lidar: PathBuf,
+        /// Camera (visual SLAM / VO) trajectory `T_c0_camera`.
+        #[arg(long)]
+        camera: PathBuf,
+        /// Format of both files (default: detected from the extension and content).
+        #[arg(long)]
+        format: Option<rigcal_sensors::trajectory::TrajectoryFormat>,
+        /// The camera trajectory is metric (stereo, RGB-D, VIO): the scale is not estimated.
+        #[arg(long)]
+        camera_metric: bool,
+        /// `auto` (cross-correlation, then estimated), `none` (synchronized: 0) or a known
+        /// offset in seconds (`t_lidar = t_camera + offset`).
+        #[arg(long, default_value = "auto", allow_hyphen_values = true)]
+        time_offset: String,
+        /// Half-width of the automatic time-offset search, seconds.
+        #[arg(long, default_value_t = 0.2)]
+        time_offset_range: f64,
+        /// two-stage (camera trajectory with the LiDAR prior, then AX=XB; the paper) or joint.
+        #[arg(long, default_value = "two-stage")]
+        mode: String,
+        /// Parent / child frame names written to the output.
+        #[arg(long, default_value = "lidar")]
+        lidar_frame: String,
+        /// See `--lidar-frame`.
+        #[arg(long, default_value = "camera")]
+        camera_frame: String,
+        /// The result file (written atomically: nothing is left on failure).
+        #[arg(long, default_value = "calibration.json")]
+        out: PathBuf,
+    },
     /// Show what a recording or data file holds: a bag's topics, types, counts, rates and time
     /// range (like `ros2 bag info`), a point cloud's fields and size, or a trajectory's poses,
     /// rate and extent.
@@ -102,6 +140,29 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Handeye {
+            lidar,
+            camera,
+            format,
+            camera_metric,
+            time_offset,
+            time_offset_range,
+            mode,
+            lidar_frame,
+            camera_frame,
+            out,
+        } => handeye::run(handeye::Args {
+            lidar,
+            camera,
+            format,
+            camera_metric,
+            time_offset,
+            time_offset_range,
+            mode,
+            lidar_frame,
+            camera_frame,
+            out,
+        }),
         Command::Inspect { file, json } => {
             let report = rigcal::inspect::inspect_path(&file).map_err(InputError::from)?;
             if json {

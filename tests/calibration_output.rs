@@ -36,6 +36,7 @@ fn output() -> CalibrationOutput {
                 held_at_prior: true,
             }],
         },
+        estimation: None,
     };
     let mut second = first.clone();
     second.child_frame = "cam 1".into();

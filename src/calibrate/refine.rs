@@ -138,6 +138,9 @@ pub struct Refined {
     pub inliers: Vec<bool>,
     /// Weak directions (held).
     pub weak: Vec<WeakDirection>,
+    /// The holds on the weak directions (priors at the prior mean / initial value), for use in
+    /// a larger problem (the joint calibration).
+    pub holds: Vec<DirectionalPriorSE3>,
     /// Eigenvalues of the rotation and translation information blocks (before any hold).
     pub information_eigenvalues: ([f64; 3], [f64; 3]),
     /// Final cost.
@@ -539,6 +542,7 @@ pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined,
         time_offset_std,
         inliers,
         weak,
+        holds,
         information_eigenvalues: (ev_r, ev_t),
         final_cost,
         iterations,

@@ -1,0 +1,179 @@
+//! The hand-eye evaluation suite: every synthetic and real-trajectory case through
+//! `calibrate_trajectories` in both modes; prints the error table (Markdown) for BENCHMARKS.md.
+//!
+//! `cargo run --release --example evaluate_handeye [-- --quick]`
+
+use nalgebra::Vector3;
+use rigcal::calibrate::pipeline::{calibrate_trajectories, Mode, PipelineSettings, TimeOffsetMode};
+use rigcal::evaluation::real::ground_truth_case;
+use rigcal::evaluation::synthetic::{Scenario, VoFailure};
+use rigcal::evaluation::CalibrationError;
+use rigcal_engine::{SE3, SO3};
+use rigcal_sensors::Trajectory;
+use std::path::PathBuf;
+use std::time::Instant;
+
+struct Case {
+    name: String,
+    lidar: Trajectory,
+    camera: Trajectory,
+    truth: SE3,
+    scale: Option<f64>,
+    offset: f64,
+    metric: bool,
+    expect_weak: bool,
+    time_offset_known: bool,
+}
+
+fn synthetic(name: &str, s: Scenario, metric: bool, expect_weak: bool) -> Case {
+    let (lidar, camera) = s.generate();
+    Case {
+        name: name.into(),
+        lidar,
+        camera,
+        truth: s.extrinsic,
+        scale: (!metric).then_some(s.scale),
+        offset: s.time_offset_s,
+        metric,
+        expect_weak,
+        time_offset_known: false,
+    }
+}
+
+fn data(rel: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/trajectories/evo").join(rel)
+}
+
+fn main() {
+    let mut cases = Vec::new();
+    let base = Scenario::handheld(1);
+    cases.push(synthetic("handheld, metric", base.clone(), true, false));
+    cases.push(synthetic(
+        "handheld, mono s=0.3, δ=+0.1 s",
+        Scenario { scale: 0.3, time_offset_s: 0.1, ..base.clone() },
+        false,
+        false,
+    ));
+    cases.push(synthetic(
+        "handheld, mono s=3, δ=−0.1 s",
+        Scenario { scale: 3.0, time_offset_s: -0.1, ..base.clone() },
+        false,
+        false,
+    ));
+    cases.push(synthetic(
+        "handheld, mono s=2.3, 2 % scale drift",
+        Scenario { scale: 2.3, scale_drift: 0.02, time_offset_s: 0.037, ..base.clone() },
+        false,
+        false,
+    ));
+    cases.push(synthetic(
+        "handheld, VO outliers (frozen 3 s, gap 2 s, relocalization)",
+        Scenario {
+            scale: 1.7,
+            time_offset_s: 0.02,
+            failures: vec![
+                VoFailure::Frozen { start: 20.0, end: 23.0 },
+                VoFailure::Gap { start: 40.0, end: 42.0 },
+                VoFailure::Relocalization { at: 60.0, scale: 1.1 },
+            ],
+            ..base.clone()
+        },
+        false,
+        false,
+    ));
+    cases.push(synthetic("ground robot (planar), metric", Scenario { planar: true, ..base.clone() }, true, true));
+    cases.push(synthetic(
+        "low excitation (10 %), mono",
+        Scenario { excitation: 0.1, scale: 1.5, ..base.clone() },
+        false,
+        true,
+    ));
+    let x = SE3::new(SO3::exp(&Vector3::new(-1.2, 0.1, -1.5)), Vector3::new(0.08, -0.12, 0.05));
+    for (name, gt, est, metric) in [
+        ("TUM fr2_desk ORB-SLAM2 RGB-D", "fr2_desk_groundtruth.txt", "fr2_desk_ORB.txt", true),
+        ("TUM fr2_desk ORB-SLAM2 mono keyframes", "fr2_desk_groundtruth.txt", "fr2_desk_ORB_kf_mono.txt", false),
+        (
+            "TUM fr1_xyz ORB-SLAM2 mono keyframes",
+            "freiburg1_xyz-groundtruth.txt",
+            "freiburg1_xyz-ORB_kf_mono.txt",
+            false,
+        ),
+        ("TUM fr1_xyz RGBDSLAM", "freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-rgbdslam.txt", true),
+        ("KITTI 00 ORB-SLAM2 stereo", "KITTI_00_gt.txt", "KITTI_00_ORB.txt", true),
+        ("KITTI 00 S-PTAM stereo", "KITTI_00_gt.txt", "KITTI_00_SPTAM.txt", true),
+    ] {
+        match ground_truth_case(&data(gt), &data(est), &x, 10.0) {
+            Ok((lidar, camera)) => cases.push(Case {
+                name: name.into(),
+                lidar,
+                camera,
+                truth: x,
+                scale: None,
+                offset: 0.0,
+                metric,
+                expect_weak: name.starts_with("KITTI"),
+                time_offset_known: false,
+            }),
+            Err(e) => eprintln!("{name}: {e}"),
+        }
+    }
+    println!("| case | mode | rot. error (°) | trans. error (mm) | scale error (%) | δ error (ms) | 3σ rot / trans (°, mm) | weak flagged | inliers | time (s) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for case in &cases {
+        for mode in [Mode::TwoStage, Mode::Joint] {
+            let settings = PipelineSettings {
+                camera_metric: case.metric,
+                mode,
+                time_offset: if case.time_offset_known {
+                    TimeOffsetMode::Fixed(case.offset)
+                } else {
+                    TimeOffsetMode::Auto { center_s: 0.0, range_s: 0.15 }
+                },
+                ..PipelineSettings::default()
+            };
+            let t0 = Instant::now();
+            let r = calibrate_trajectories(&case.lidar, &case.camera, &settings, &mut |_| {});
+            let secs = t0.elapsed().as_secs_f64();
+            match r {
+                Ok(r) => {
+                    let e = CalibrationError::between(&case.truth, &r.extrinsic);
+                    let scale =
+                        case.scale.map(|s| format!("{:.3}", 100.0 * (r.scales[0] / s - 1.0))).unwrap_or("–".into());
+                    let (sr, st) = r.three_sigma();
+                    let weak: Vec<String> = r
+                        .weak
+                        .iter()
+                        .map(|w| {
+                            format!(
+                                "{} [{:.2} {:.2} {:.2}]",
+                                if w.rotation { "R" } else { "t" },
+                                w.axis_lidar[0],
+                                w.axis_lidar[1],
+                                w.axis_lidar[2]
+                            )
+                        })
+                        .collect();
+                    let flag = if weak.is_empty() { "no".to_string() } else { weak.join(", ") };
+                    let flag_ok = if r.weak.is_empty() != case.expect_weak { "" } else { " (UNEXPECTED)" };
+                    println!(
+                        "| {} | {} | {:.4} | {:.2} | {} | {:.2} | {:.3} / {:.1} | {}{} | {}/{} | {:.2} |",
+                        case.name,
+                        mode,
+                        e.rotation_deg,
+                        1000.0 * e.translation_m,
+                        scale,
+                        1000.0 * (r.time_offset - case.offset),
+                        sr.iter().cloned().fold(0.0, f64::max),
+                        1000.0 * st.iter().cloned().fold(0.0, f64::max),
+                        flag,
+                        flag_ok,
+                        r.inliers,
+                        r.pairs,
+                        secs
+                    );
+                }
+                Err(e) => println!("| {} | {} | error: {e} | | | | | | | {:.2} |", case.name, mode, secs),
+            }
+        }
+    }
+}

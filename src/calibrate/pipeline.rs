@@ -1,0 +1,603 @@
+//! The whole overlap-free LiDAR-camera calibration from two trajectories (the paper's method,
+//! made robust): input checks → time offset → association → RANSAC closed form with scale →
+//! nonlinear hand-eye refinement (observability, weak directions held) → the chosen mode:
+//!
+//! * **two-stage** (the paper): the camera trajectory is optimized with the LiDAR trajectory as
+//!   prior ([`trajectory_fusion`] with `X` and `δ` held at the refinement's values; the scales
+//!   come out of it), then `A X = X B` is solved on the fused, metric camera trajectory;
+//! * **joint**: one problem with every camera pose, `X`, the scales and `δ`
+//!   ([`trajectory_fusion`] with everything free; weak directions held as found by the
+//!   refinement), whose marginal covariance is the reported uncertainty.
+//!
+//! Conventions (DESIGN.md): `X = T_lidar_camera`, `A X = X B` with `A` the LiDAR motion and `B`
+//! the camera motion, scale in camera units per metre, `t_lidar = t_camera + δ`, covariances of
+//! right perturbations `[ω; v]` in the camera frame (rad², m²), weak axes in the LiDAR frame.
+//!
+//! Bad input (too few poses, no overlap in time, non-increasing or non-finite stamps, too few
+//! motion pairs, too little rotation) is an error naming the trajectory and what was expected.
+
+use super::association::{associate, detect_jumps, motion_pairs, AssociationSettings, Gap};
+use super::refine::{refine, PairStamps, RefineInput, RefineSettings, Refined, WeakDirection};
+use super::time_offset::{estimate_time_offset, TimeOffsetSearch};
+use super::trajectory_fusion::{fuse, FusionInput, FusionSettings};
+use crate::calibration_output::{
+    CovarianceOutput, EstimationOutput, ExtrinsicOutput, ObservabilityOutput, TransformOutput,
+    WeakDirection as WeakOutput,
+};
+use nalgebra::{Matrix6, Vector6};
+use rigcal_engine::SE3;
+use rigcal_factors::hand_eye_closed_form::{solve_hand_eye_ransac, RansacOptions};
+use rigcal_factors::vo_between::SpeedDependentNoise;
+use rigcal_factors::PoseSnippet;
+use rigcal_sensors::Trajectory;
+use serde::{Deserialize, Serialize};
+
+/// How the time offset is obtained.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TimeOffsetMode {
+    /// Cross-correlation of angular speeds within `±range_s` of `center_s`, then estimated in
+    /// the graph.
+    Auto {
+        /// Prior guess, seconds.
+        center_s: f64,
+        /// Half-width of the search, seconds.
+        range_s: f64,
+    },
+    /// Known and held (0 for hardware-synchronized sensors).
+    Fixed(f64),
+}
+
+/// The estimation mode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// Camera trajectory optimized with the LiDAR prior, then hand-eye (the paper).
+    TwoStage,
+    /// One problem with camera poses, extrinsic, scales and time offset.
+    Joint,
+}
+
+impl std::fmt::Display for Mode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Mode::TwoStage => "two-stage",
+            Mode::Joint => "joint",
+        })
+    }
+}
+
+/// Settings of [`calibrate_trajectories`].
+#[derive(Clone, Debug)]
+pub struct PipelineSettings {
+    /// The camera trajectory is metric (stereo / RGB-D / VIO): scale 1, not estimated.
+    pub camera_metric: bool,
+    /// Time offset.
+    pub time_offset: TimeOffsetMode,
+    /// Estimation mode.
+    pub mode: Mode,
+    /// Association and motion pairs.
+    pub association: AssociationSettings,
+    /// RANSAC closed form.
+    pub ransac: RansacOptions,
+    /// Nonlinear refinement, noise and observability thresholds.
+    pub refine: RefineSettings,
+    /// VO noise of eq. 13 for the trajectory fusion (`Σ_r0` metric).
+    pub vo_noise: SpeedDependentNoise,
+    /// Prior on the extrinsic (mean, covariance), also where weak directions are held.
+    pub prior: Option<(SE3, Matrix6<f64>)>,
+    /// Fewest motion pairs accepted.
+    pub min_pairs: usize,
+}
+
+impl Default for PipelineSettings {
+    fn default() -> Self {
+        let refine = RefineSettings::default();
+        let c = refine.camera_pose_covariance;
+        let sd = |i: usize| c[(i, i)].sqrt();
+        Self {
+            camera_metric: false,
+            time_offset: TimeOffsetMode::Auto { center_s: 0.0, range_s: 0.2 },
+            mode: Mode::TwoStage,
+            association: AssociationSettings::default(),
+            ransac: RansacOptions::default(),
+            vo_noise: SpeedDependentNoise::from_std_devs([sd(0), sd(1), sd(2), sd(3), sd(4), sd(5)], 0.5, 1.0)
+                .expect("positive default VO noise"),
+            refine,
+            prior: None,
+            min_pairs: 10,
+        }
+    }
+}
+
+/// The stages, as reported to a progress callback.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    /// Cross-correlation of angular speeds.
+    TimeOffset,
+    /// Association and motion pairs.
+    Association,
+    /// RANSAC closed form with scale.
+    ClosedForm,
+    /// Nonlinear hand-eye refinement.
+    Refinement,
+    /// Camera trajectory with the LiDAR prior (two-stage stage one).
+    Fusion,
+    /// Hand-eye on the fused trajectory (two-stage stage two).
+    FusedHandEye,
+    /// The joint problem.
+    Joint,
+}
+
+impl Stage {
+    /// A short description for progress output.
+    pub fn label(self) -> &'static str {
+        match self {
+            Stage::TimeOffset => "time offset (angular-speed cross-correlation)",
+            Stage::Association => "association and motion pairs",
+            Stage::ClosedForm => "closed form with scale (RANSAC over motion pairs)",
+            Stage::Refinement => "hand-eye refinement and observability",
+            Stage::Fusion => "camera trajectory with the LiDAR prior (stage 1)",
+            Stage::FusedHandEye => "hand-eye on the fused trajectory (stage 2)",
+            Stage::Joint => "joint problem (camera poses, extrinsic, scales, time offset)",
+        }
+    }
+}
+
+/// The calibration of one LiDAR-camera pair.
+#[derive(Clone, Debug)]
+pub struct PipelineResult {
+    /// The mode used.
+    pub mode: Mode,
+    /// `X = T_lidar_camera`.
+    pub extrinsic: SE3,
+    /// Marginal covariance of `X` (`[ω; v]`, camera frame).
+    pub covariance: Matrix6<f64>,
+    /// Scale per VO segment (camera units per metre); `[1]` for a metric camera.
+    pub scales: Vec<f64>,
+    /// σ per scale (empty for a metric camera).
+    pub scale_std: Vec<f64>,
+    /// `δ` (`t_lidar = t_camera + δ`).
+    pub time_offset: f64,
+    /// σ of `δ`, when estimated.
+    pub time_offset_std: Option<f64>,
+    /// Whether `δ` was estimated.
+    pub time_offset_estimated: bool,
+    /// The closed-form (RANSAC) initial extrinsic.
+    pub initial_extrinsic: SE3,
+    /// Motion pairs formed.
+    pub pairs: usize,
+    /// Pairs kept by RANSAC.
+    pub ransac_inliers: usize,
+    /// Inliers of the final hand-eye problem (χ² at the solution), of the RANSAC inliers.
+    pub inliers: usize,
+    /// VO factors and outliers among them (trajectory fusion).
+    pub vo_factors: usize,
+    /// See `vo_factors`.
+    pub vo_outliers: usize,
+    /// Weak directions (held).
+    pub weak: Vec<WeakDirection>,
+    /// The relative threshold of the observability test.
+    pub observability_threshold: f64,
+    /// Information eigenvalues (rotation, translation) of `X`.
+    pub information_eigenvalues: ([f64; 3], [f64; 3]),
+    /// VO segments (1 + relocalization jumps).
+    pub segments: usize,
+    /// Gaps found.
+    pub gaps: Vec<Gap>,
+    /// Warnings for the user.
+    pub warnings: Vec<String>,
+}
+
+/// Why the calibration failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// The input trajectories cannot be used.
+    #[error("{0}")]
+    Input(String),
+    /// The time offset could not be estimated.
+    #[error("time offset: {0}")]
+    TimeOffset(#[from] super::time_offset::TimeOffsetError),
+    /// The trajectories could not be associated.
+    #[error("association: {0}")]
+    Association(#[from] super::association::AssociationError),
+    /// The data do not determine the calibration (too few pairs, too little rotation).
+    #[error("degenerate data: {0}")]
+    Degenerate(String),
+    /// The refinement failed.
+    #[error("hand-eye refinement: {0}")]
+    Refine(#[from] super::refine::RefineError),
+    /// The trajectory fusion failed.
+    #[error("{0}")]
+    Fusion(#[from] super::trajectory_fusion::FusionError),
+}
+
+/// Checks one input trajectory: at least 3 poses, finite, strictly increasing stamps.
+fn check_trajectory(name: &str, t: &Trajectory) -> Result<(), PipelineError> {
+    if t.stamps.len() != t.poses.len() {
+        return Err(PipelineError::Input(format!(
+            "the {name} trajectory has {} stamps and {} poses: expected one pose per stamp",
+            t.stamps.len(),
+            t.poses.len()
+        )));
+    }
+    if t.poses.len() < 3 {
+        return Err(PipelineError::Input(format!(
+            "the {name} trajectory has {} pose(s): at least 3 are needed (and many more for a calibration)",
+            t.poses.len()
+        )));
+    }
+    for (k, (s, p)) in t.stamps.iter().zip(&t.poses).enumerate() {
+        let q = p.rotation.quaternion();
+        if !s.is_finite() || !p.translation.iter().chain(q.coords.iter()).all(|v| v.is_finite()) {
+            return Err(PipelineError::Input(format!("the {name} trajectory's pose {k} is not finite")));
+        }
+        if k > 0 && *s <= t.stamps[k - 1] {
+            return Err(PipelineError::Input(format!(
+                "the {name} trajectory's stamp {s} (pose {k}) is not after the previous one, {}: expected strictly increasing stamps",
+                t.stamps[k - 1]
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Overlap in time of the two trajectories for offsets in `[lo, hi]`; an error when even the
+/// best offset leaves less than `min_s`.
+fn check_overlap(lidar: &Trajectory, camera: &Trajectory, lo: f64, hi: f64, min_s: f64) -> Result<(), PipelineError> {
+    let (l0, l1) = (lidar.stamps[0], *lidar.stamps.last().unwrap_or(&lidar.stamps[0]));
+    let (c0, c1) = (camera.stamps[0], *camera.stamps.last().unwrap_or(&camera.stamps[0]));
+    let overlap = |d: f64| (l1.min(c1 + d) - l0.max(c0 + d)).max(0.0);
+    let best = overlap(lo).max(overlap(hi)).max(overlap((lo + hi) * 0.5));
+    if best < min_s {
+        return Err(PipelineError::Input(format!(
+            "the trajectories do not overlap in time: LiDAR {l0:.3} … {l1:.3} s, camera {c0:.3} … {c1:.3} s \
+             (camera clock; offsets {lo:.3} … {hi:.3} s tried): at least {min_s:.1} s of common time is needed"
+        )));
+    }
+    Ok(())
+}
+
+/// VO segment of every camera pose (a relocalization jump starts a new one).
+fn pose_segments(camera: &Trajectory, jump_factor: f64) -> Vec<usize> {
+    let jumps = detect_jumps(camera, jump_factor);
+    let mut seg = 0;
+    let mut next = jumps.iter().peekable();
+    (0..camera.poses.len())
+        .map(|i| {
+            while next.peek().is_some_and(|&&j| j <= i) {
+                seg += 1;
+                next.next();
+            }
+            seg
+        })
+        .collect()
+}
+
+/// Calibrates `T_lidar_camera` from a LiDAR trajectory (`T_world_lidar`, metric) and a camera
+/// trajectory (`T_c0_camera`, camera units); `progress` is called at the start of each stage.
+pub fn calibrate_trajectories(
+    lidar: &Trajectory,
+    camera: &Trajectory,
+    settings: &PipelineSettings,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<PipelineResult, PipelineError> {
+    check_trajectory("LiDAR", lidar)?;
+    check_trajectory("camera", camera)?;
+    let mut warnings = Vec::new();
+    let min_overlap = (5.0 * settings.association.pair_interval_s).max(5.0);
+    let (lo, hi) = match settings.time_offset {
+        TimeOffsetMode::Auto { center_s, range_s } => (center_s - range_s, center_s + range_s),
+        TimeOffsetMode::Fixed(d) => (d, d),
+    };
+    check_overlap(lidar, camera, lo, hi, min_overlap)?;
+
+    // Time offset.
+    let (delta0, estimate_delta) = match settings.time_offset {
+        TimeOffsetMode::Auto { center_s, range_s } => {
+            progress(Stage::TimeOffset);
+            let est = estimate_time_offset(
+                (&lidar.stamps, &lidar.poses),
+                (&camera.stamps, &camera.poses),
+                &TimeOffsetSearch { center_s, range_s, ..TimeOffsetSearch::default() },
+            )?;
+            if est.peak_correlation < 0.5 || est.secondary_peak_ratio > 0.9 {
+                warnings.push(format!(
+                    "the angular-speed correlation is weak (peak {:.2}, secondary peak {:.0} % of it): the first time \
+                     offset {:.4} s may be wrong; give --time-offset if it is known",
+                    est.peak_correlation,
+                    100.0 * est.secondary_peak_ratio,
+                    est.offset_s
+                ));
+            }
+            if (est.offset_s - lo).abs() < 2.0 * TimeOffsetSearch::default().step_s
+                || (hi - est.offset_s).abs() < 2.0 * TimeOffsetSearch::default().step_s
+            {
+                warnings.push(format!(
+                    "the time offset {:.4} s is at the edge of the search range [{lo:.3}, {hi:.3}] s: widen the range",
+                    est.offset_s
+                ));
+            }
+            (est.offset_s, true)
+        }
+        TimeOffsetMode::Fixed(d) => (d, false),
+    };
+
+    // Association and motion pairs.
+    progress(Stage::Association);
+    let assoc = associate(lidar, camera, delta0, &settings.association)?;
+    let (pairs, index) = motion_pairs(&assoc, &settings.association);
+    if pairs.len() < settings.min_pairs {
+        return Err(PipelineError::Degenerate(format!(
+            "only {} motion pair(s) of {:.1} s could be formed ({} associated samples, {} gaps): at least {} are needed; \
+             record longer or with fewer tracking losses",
+            pairs.len(),
+            settings.association.pair_interval_s,
+            assoc.stamps.len(),
+            assoc.gaps.len(),
+            settings.min_pairs
+        )));
+    }
+    for g in &assoc.gaps {
+        warnings.push(format!(
+            "{} trajectory gap from {:.3} to {:.3} s: no motion pair spans it",
+            match g.side {
+                super::association::Side::Reference => "LiDAR",
+                super::association::Side::Target => "camera",
+            },
+            g.start,
+            g.end
+        ));
+    }
+    let segments_n = assoc.jumps.len() + 1;
+    if !assoc.jumps.is_empty() {
+        warnings.push(format!(
+            "{} relocalization jump(s) in the camera trajectory: {segments_n} VO segments, each with its own scale",
+            assoc.jumps.len()
+        ));
+    }
+
+    // Closed form inside RANSAC.
+    progress(Stage::ClosedForm);
+    let mut ransac = settings.ransac.clone();
+    ransac.closed_form.estimate_scale = !settings.camera_metric;
+    let cf = solve_hand_eye_ransac(&pairs, &ransac).map_err(|e| PipelineError::Degenerate(e.to_string()))?;
+    let ransac_inliers = cf.inlier_count();
+    if ransac_inliers * 5 < pairs.len() * 4 {
+        warnings.push(format!(
+            "RANSAC kept {ransac_inliers} of {} motion pairs: the camera trajectory has many failures",
+            pairs.len()
+        ));
+    }
+    for m in &cf.solution.undetermined_scales {
+        warnings.push(format!("VO segment {m} has no translation: its scale is undetermined (held at 1)"));
+    }
+    let stamps: Vec<PairStamps> = index
+        .iter()
+        .zip(&pairs)
+        .zip(&cf.inliers)
+        .filter(|(_, &inl)| inl)
+        .map(|(((i, j), p), _)| PairStamps { t_a: assoc.stamps[*i], t_b: assoc.stamps[*j], segment: p.segment })
+        .collect();
+
+    // Nonlinear hand-eye refinement.
+    progress(Stage::Refinement);
+    let lidar_snippet = PoseSnippet::new(lidar.stamps.clone(), lidar.poses.clone())
+        .map_err(|e| PipelineError::Input(format!("the LiDAR trajectory: {e}")))?;
+    let camera_snippet = PoseSnippet::new(camera.stamps.clone(), camera.poses.clone())
+        .map_err(|e| PipelineError::Input(format!("the camera trajectory: {e}")))?;
+    let mut rs = settings.refine.clone();
+    rs.estimate_scale = !settings.camera_metric;
+    rs.estimate_time_offset = estimate_delta;
+    let scale0 = cf.solution.scales.iter().copied().find(|s| s.is_finite() && *s > 0.0).unwrap_or(1.0);
+    if !settings.camera_metric {
+        // The camera noise is given metric; the VO poses are in camera units.
+        let mut s2 = Matrix6::identity();
+        for i in 3..6 {
+            s2[(i, i)] = scale0 * scale0;
+        }
+        rs.camera_pose_covariance = settings.refine.camera_pose_covariance.component_mul(&s2);
+    }
+    let lidar_cov = lidar.covariances.as_deref();
+    let refined: Refined = refine(
+        &RefineInput {
+            lidar: &lidar_snippet,
+            lidar_covariances: lidar_cov,
+            camera: &camera_snippet,
+            pairs: &stamps,
+            extrinsic: cf.solution.extrinsic,
+            scales: &cf.solution.scales,
+            time_offset: delta0,
+            prior: settings.prior,
+        },
+        &rs,
+    )?;
+    let inliers = refined.inliers.iter().filter(|&&b| b).count();
+    let segments = pose_segments(camera, settings.association.jump_factor);
+    let scales_init: Vec<f64> = if settings.camera_metric { vec![1.0; segments_n] } else { refined.scales.clone() };
+
+    let mut fusion = FusionSettings::new(settings.vo_noise.clone(), settings.refine.lidar_pose_covariance);
+    fusion.max_gap_s = settings.association.max_gap_s;
+    fusion.estimate_scale = !settings.camera_metric;
+    let result = match settings.mode {
+        Mode::TwoStage => {
+            progress(Stage::Fusion);
+            let fused = fuse(
+                &FusionInput {
+                    lidar: &lidar_snippet,
+                    lidar_covariances: lidar_cov,
+                    camera_stamps: &camera.stamps,
+                    camera_poses: &camera.poses,
+                    segments: &segments,
+                    extrinsic: refined.extrinsic,
+                    scales: &scales_init,
+                    time_offset: refined.time_offset,
+                    holds: &[],
+                },
+                &fusion,
+            )?;
+            progress(Stage::FusedHandEye);
+            let fused_snippet = PoseSnippet::new(fused.stamps.clone(), fused.poses.clone())
+                .map_err(|e| PipelineError::Input(format!("the fused camera trajectory: {e}")))?;
+            let delta = refined.time_offset;
+            let inside: Vec<PairStamps> = stamps
+                .iter()
+                .copied()
+                .filter(|p| fused_snippet.covers(p.t_a - delta) && fused_snippet.covers(p.t_b - delta))
+                .collect();
+            let mut rs2 = settings.refine.clone();
+            rs2.estimate_scale = false;
+            rs2.estimate_time_offset = false;
+            let stage2 = refine(
+                &RefineInput {
+                    lidar: &lidar_snippet,
+                    lidar_covariances: lidar_cov,
+                    camera: &fused_snippet,
+                    pairs: &inside,
+                    extrinsic: refined.extrinsic,
+                    scales: &[1.0],
+                    time_offset: delta,
+                    prior: settings.prior,
+                },
+                &rs2,
+            )?;
+            PipelineResult {
+                mode: Mode::TwoStage,
+                extrinsic: stage2.extrinsic,
+                covariance: stage2.covariance,
+                // The hand-eye scales: the fusion's are biased low by noisy VO steps
+                // (errors in variables; see NOTES.md).
+                scales: if settings.camera_metric { vec![1.0] } else { refined.scales.clone() },
+                scale_std: if settings.camera_metric { Vec::new() } else { refined.scale_std.clone() },
+                time_offset: delta,
+                time_offset_std: refined.time_offset_std,
+                time_offset_estimated: estimate_delta,
+                initial_extrinsic: cf.solution.extrinsic,
+                pairs: pairs.len(),
+                ransac_inliers,
+                inliers: stage2.inliers.iter().filter(|&&b| b).count(),
+                vo_factors: fused.vo_factors,
+                vo_outliers: fused.vo_outliers,
+                weak: stage2.weak.clone(),
+                observability_threshold: rs2.observability_threshold,
+                information_eigenvalues: stage2.information_eigenvalues,
+                segments: segments_n,
+                gaps: assoc.gaps.clone(),
+                warnings,
+            }
+        }
+        Mode::Joint => {
+            progress(Stage::Joint);
+            let mut joint = fusion.clone();
+            joint.extrinsic_free = true;
+            joint.time_offset_free = estimate_delta;
+            let fused = fuse(
+                &FusionInput {
+                    lidar: &lidar_snippet,
+                    lidar_covariances: lidar_cov,
+                    camera_stamps: &camera.stamps,
+                    camera_poses: &camera.poses,
+                    segments: &segments,
+                    extrinsic: refined.extrinsic,
+                    scales: &scales_init,
+                    time_offset: refined.time_offset,
+                    holds: &refined.holds,
+                },
+                &joint,
+            )?;
+            PipelineResult {
+                mode: Mode::Joint,
+                extrinsic: fused.extrinsic,
+                covariance: fused.covariance.unwrap_or(refined.covariance),
+                scales: if settings.camera_metric { vec![1.0] } else { fused.scales.clone() },
+                scale_std: if settings.camera_metric { Vec::new() } else { fused.scale_std.clone() },
+                time_offset: fused.time_offset,
+                time_offset_std: fused.time_offset_std,
+                time_offset_estimated: estimate_delta,
+                initial_extrinsic: cf.solution.extrinsic,
+                pairs: pairs.len(),
+                ransac_inliers,
+                inliers,
+                vo_factors: fused.vo_factors,
+                vo_outliers: fused.vo_outliers,
+                weak: refined.weak.clone(),
+                observability_threshold: rs.observability_threshold,
+                information_eigenvalues: refined.information_eigenvalues,
+                segments: segments_n,
+                gaps: assoc.gaps.clone(),
+                warnings,
+            }
+        }
+    };
+    let mut result = result;
+    if result.vo_factors > 0 && result.vo_outliers * 10 > result.vo_factors {
+        result.warnings.push(format!(
+            "{} of {} VO steps disagree with the LiDAR trajectory beyond χ² {:.1}: check the camera trajectory",
+            result.vo_outliers, result.vo_factors, fusion.outlier_chi2
+        ));
+    }
+    for w in &result.weak {
+        result.warnings.push(format!(
+            "{} along the LiDAR axis [{:.3}, {:.3}, {:.3}] is not determined by the motion (relative information {:.1e}): \
+             held at the {} value",
+            if w.rotation { "rotation" } else { "translation" },
+            w.axis_lidar[0],
+            w.axis_lidar[1],
+            w.axis_lidar[2],
+            w.relative_information,
+            if settings.prior.is_some() { "prior" } else { "initial" }
+        ));
+    }
+    Ok(result)
+}
+
+impl PipelineResult {
+    /// The extrinsic as written to `calibration.json`.
+    pub fn to_output(&self, parent_frame: &str, child_frame: &str) -> ExtrinsicOutput {
+        let weak_directions: Vec<WeakOutput> = self
+            .weak
+            .iter()
+            .map(|w| WeakOutput {
+                kind: if w.rotation { "rotation" } else { "translation" }.to_string(),
+                axis_parent: w.axis_lidar,
+                relative_information: w.relative_information,
+                held_at_prior: true,
+            })
+            .collect();
+        ExtrinsicOutput {
+            parent_frame: parent_frame.to_string(),
+            child_frame: child_frame.to_string(),
+            transform: TransformOutput::from_se3(&self.extrinsic),
+            time_offset_s: Some(self.time_offset),
+            time_offset_std_s: self.time_offset_std,
+            camera_scale: self.scales.first().copied().unwrap_or(1.0),
+            camera_scale_std: self.scale_std.first().copied(),
+            covariance: CovarianceOutput::from_matrix(&self.covariance),
+            observability: ObservabilityOutput {
+                translation_weakly_observable: self.weak.iter().any(|w| !w.rotation),
+                rotation_weakly_observable: self.weak.iter().any(|w| w.rotation),
+                threshold: self.observability_threshold,
+                weak_directions,
+            },
+            estimation: Some(EstimationOutput {
+                mode: self.mode.to_string(),
+                time_offset_estimated: self.time_offset_estimated,
+                segment_scales: self.scales.clone(),
+                segment_scale_std: self.scale_std.clone(),
+                motion_pairs: self.pairs,
+                ransac_inliers: self.ransac_inliers,
+                inliers: self.inliers,
+                outliers: self.pairs - self.inliers.min(self.pairs),
+                vo_steps: self.vo_factors,
+                vo_outliers: self.vo_outliers,
+                initial_transform: TransformOutput::from_se3(&self.initial_extrinsic),
+                warnings: self.warnings.clone(),
+            }),
+        }
+    }
+
+    /// 3σ per axis: rotation (degrees) and translation (metres).
+    pub fn three_sigma(&self) -> ([f64; 3], [f64; 3]) {
+        let d: Vector6<f64> = self.covariance.diagonal().map(|v| 3.0 * v.max(0.0).sqrt());
+        ([d[0].to_degrees(), d[1].to_degrees(), d[2].to_degrees()], [d[3], d[4], d[5]])
+    }
+}

@@ -1,0 +1,125 @@
+//! `rigcal handeye` on synthetic recordings written as TUM files: the result file and summary
+//! in both modes; bad input (empty file, one pose, no overlap in time, NaN, degenerate motion)
+//! exits 2 with a message naming the problem and leaves no output file.
+
+use rigcal::calibration_output::CalibrationOutput;
+use rigcal::evaluation::synthetic::Scenario;
+use rigcal::evaluation::CalibrationError;
+use rigcal_sensors::trajectory::write_tum;
+use rigcal_sensors::Trajectory;
+use std::path::Path;
+use std::process::Command;
+
+fn handeye(dir: &Path, lidar: &str, camera: &str, extra: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_rigcal"))
+        .current_dir(dir)
+        .args(["handeye", "--lidar", lidar, "--camera", camera, "--out", "calib/calibration.json"])
+        .args(extra)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn write(dir: &Path, name: &str, t: &Trajectory) {
+    std::fs::write(dir.join(name), write_tum(t)).unwrap();
+}
+
+#[test]
+fn monocular_handheld_recording_in_both_modes() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("calib")).unwrap();
+    let s = Scenario { scale: 2.3, time_offset_s: 0.04, ..Scenario::handheld(5) };
+    let (lidar, camera) = s.generate();
+    write(dir.path(), "lidar.tum", &lidar);
+    write(dir.path(), "camera.tum", &camera);
+    for mode in ["two-stage", "joint"] {
+        let (code, stdout, stderr) = handeye(dir.path(), "lidar.tum", "camera.tum", &["--mode", mode]);
+        assert_eq!(code, 0, "{stderr}");
+        assert!(stdout.contains("3σ rotation") && stdout.contains("camera scale (segment 0)"), "{stdout}");
+        let text = std::fs::read_to_string(dir.path().join("calib/calibration.json")).unwrap();
+        let out: CalibrationOutput = serde_json::from_str(&text).unwrap();
+        let x = out.t_lidar_camera.to_se3().unwrap();
+        let e = CalibrationError::between(&s.extrinsic, &x);
+        // Loose bounds: the accuracy figures are in BENCHMARKS.md (evaluate_handeye).
+        assert!(e.rotation_deg < 0.5 && e.translation_m < 0.15, "{mode}: {e:?}");
+        assert!((out.camera_scale / 2.3 - 1.0).abs() < 0.05, "{mode}: scale {}", out.camera_scale);
+        assert!((out.time_offset_s.unwrap() - 0.04).abs() < 0.03, "{mode}: {:?}", out.time_offset_s);
+        let est = out.extrinsics[0].estimation.as_ref().unwrap();
+        assert_eq!(est.mode, mode);
+        assert!(est.inliers > 40 && est.motion_pairs >= est.inliers, "{est:?}");
+        assert!(!out.observability.translation_weakly_observable && !out.observability.rotation_weakly_observable);
+    }
+}
+
+#[test]
+fn planar_motion_is_flagged_in_the_output() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("calib")).unwrap();
+    let s = Scenario { planar: true, ..Scenario::handheld(6) };
+    let (lidar, camera) = s.generate();
+    write(dir.path(), "lidar.tum", &lidar);
+    write(dir.path(), "camera.tum", &camera);
+    let (code, stdout, stderr) =
+        handeye(dir.path(), "lidar.tum", "camera.tum", &["--camera-metric", "--time-offset", "none"]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("warning: translation along the LiDAR axis"), "{stdout}");
+    let out: CalibrationOutput =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("calib/calibration.json")).unwrap()).unwrap();
+    assert!(out.observability.translation_weakly_observable);
+    let w = &out.observability.weak_directions[0];
+    assert_eq!(w.kind, "translation");
+    assert!(w.axis_parent[2].abs() > 0.99, "{w:?}");
+    assert_eq!(out.time_offset_s, Some(0.0));
+}
+
+#[test]
+fn bad_input_exits_2_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::create_dir(d.join("calib")).unwrap();
+    let (lidar, camera) = Scenario::handheld(7).generate();
+    write(d, "lidar.tum", &lidar);
+    write(d, "camera.tum", &camera);
+    std::fs::write(d.join("empty.tum"), "").unwrap();
+    let one = Trajectory { stamps: vec![1.0], poses: vec![camera.poses[0]], ..Trajectory::default() };
+    write(d, "one.tum", &one);
+    let mut late = camera.clone();
+    for t in &mut late.stamps {
+        *t += 1000.0;
+    }
+    write(d, "late.tum", &late);
+    let text = std::fs::read_to_string(d.join("camera.tum")).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    lines[5] = lines[5].replacen(' ', " nan ", 1).split(' ').take(8).collect::<Vec<_>>().join(" ");
+    std::fs::write(d.join("nan.tum"), lines.join("\n")).unwrap();
+    let cases: [(&str, &[&str], &str); 6] = [
+        ("empty.tum", &[], "empty.tum"),
+        ("one.tum", &[], "1 pose"),
+        ("late.tum", &[], "do not overlap in time"),
+        ("nan.tum", &[], "nan.tum:6"),
+        ("camera.tum", &["--mode", "both"], "--mode"),
+        ("camera.tum", &["--time-offset", "soon"], "--time-offset"),
+    ];
+    for (camera, extra, expected) in cases {
+        let (code, _, stderr) = handeye(d, "lidar.tum", camera, extra);
+        assert_eq!(code, 2, "{camera} {extra:?}: {stderr}");
+        assert!(stderr.contains(expected), "{camera} {extra:?}: expected `{expected}` in: {stderr}");
+        assert!(!d.join("calib/calibration.json").exists(), "{camera}: output written");
+        assert_eq!(std::fs::read_dir(d.join("calib")).unwrap().count(), 0, "{camera}: leftovers");
+    }
+    // Too little motion: a still rig.
+    let still = Trajectory {
+        stamps: lidar.stamps.clone(),
+        poses: vec![lidar.poses[0]; lidar.poses.len()],
+        ..Trajectory::default()
+    };
+    write(d, "still.tum", &still);
+    let (code, _, stderr) = handeye(d, "still.tum", "camera.tum", &["--time-offset", "none"]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("degenerate") || stderr.contains("rotat"), "{stderr}");
+    assert!(!d.join("calib/calibration.json").exists());
+}
