@@ -102,7 +102,7 @@ fn main() {
         ("KITTI 00 ORB-SLAM2 stereo", "KITTI_00_gt.txt", "KITTI_00_ORB.txt", true),
         ("KITTI 00 S-PTAM stereo", "KITTI_00_gt.txt", "KITTI_00_SPTAM.txt", true),
     ] {
-        match ground_truth_case(&data(gt), &data(est), &x, 10.0) {
+        match ground_truth_case(&data(gt), &data(est), &x, 10.0, Some(0.1037)) {
             Ok((lidar, camera)) => cases.push(Case {
                 name: name.into(),
                 lidar,
@@ -120,7 +120,7 @@ fn main() {
     println!("| case | mode | rot. error (°) | trans. error (mm) | scale error (%) | δ error (ms) | 3σ rot / trans (°, mm) | weak flagged | inliers | time (s) |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
     for case in &cases {
-        for mode in [Mode::TwoStage, Mode::Joint] {
+        for mode in [Mode::TwoStage, Mode::Joint, Mode::SlidingWindow] {
             let settings = PipelineSettings {
                 camera_metric: case.metric,
                 mode,

@@ -188,8 +188,30 @@ pub struct EstimationOutput {
     pub vo_outliers: usize,
     /// The closed-form initial value.
     pub initial_transform: TransformOutput,
+    /// The SDP global-optimality certificate of the closed form (feature `certify`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub certificate: Option<CertificateOutput>,
     /// Warnings (gaps, jumps, weak directions, weak time correlation).
     pub warnings: Vec<String>,
+}
+
+/// The globally optimal closed form by SDP relaxation and its duality-gap certificate
+/// (`rigcal_factors::hand_eye_certify`), computed on the RANSAC inliers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CertificateOutput {
+    /// Whether the relaxation is tight (relative gap and rank-1 test passed): the closed form's
+    /// extrinsic and scale are the global minimum of its cost.
+    pub certified: bool,
+    /// `(f(x̂) − d*) / f(x̂)`.
+    pub relative_gap: f64,
+    /// λ₂/λ₁ of the relaxation's solution (0 for a rank-1, tight relaxation).
+    pub eigenvalue_ratio: f64,
+    /// Rotation between the certified optimum and the final estimate, degrees.
+    pub rotation_to_final_deg: f64,
+    /// Translation between the certified optimum and the final estimate, metres.
+    pub translation_to_final_m: f64,
+    /// The certified optimum's scale.
+    pub scale: f64,
 }
 
 /// The content of `calibration.json`; see the module documentation.

@@ -1,4 +1,5 @@
-//! `rigcal handeye`: the trajectory calibration from two files, with progress and a summary.
+//! `rigcal handeye` (the trajectory calibration from two files) and `rigcal calibrate` (from a
+//! TOML config), with progress and a summary.
 
 use super::InputError;
 use anyhow::Context;
@@ -47,7 +48,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let mode = match a.mode.as_str() {
         "two-stage" => Mode::TwoStage,
         "joint" => Mode::Joint,
-        m => return Err(input(format!("--mode: expected two-stage or joint, got `{m}`"))),
+        "sliding-window" => Mode::SlidingWindow,
+        m => return Err(input(format!("--mode: expected two-stage, joint or sliding-window, got `{m}`"))),
     };
     let lidar = read_trajectory(&a.lidar, a.format).map_err(InputError::from)?;
     let camera = read_trajectory(&a.camera, a.format).map_err(InputError::from)?;
@@ -83,34 +85,39 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     write_files_atomically(&folder, &[(name, output.to_json()?.into_bytes())])
         .with_context(|| format!("writing {}", a.out.display()))?;
 
-    let x = &output.t_lidar_camera;
-    let (sr, st) = result.three_sigma();
-    println!(
-        "T_{}_{} ({} mode, {} motion pairs, {} RANSAC inliers, {} final inliers):",
-        a.lidar_frame, a.camera_frame, result.mode, result.pairs, result.ransac_inliers, result.inliers
-    );
-    println!("  q_xyzw  [{:.6}, {:.6}, {:.6}, {:.6}]", x.q_xyzw[0], x.q_xyzw[1], x.q_xyzw[2], x.q_xyzw[3]);
-    println!("  t_xyz_m [{:.4}, {:.4}, {:.4}]", x.t_xyz_m[0], x.t_xyz_m[1], x.t_xyz_m[2]);
-    println!(
-        "  3σ rotation (deg, camera axes) [{:.3}, {:.3}, {:.3}], translation (m) [{:.4}, {:.4}, {:.4}]",
-        sr[0], sr[1], sr[2], st[0], st[1], st[2]
-    );
-    if a.camera_metric {
-        println!("  camera metric (scale 1)");
-    } else {
-        for (k, (s, sd)) in result.scales.iter().zip(&result.scale_std).enumerate() {
-            println!("  camera scale (segment {k}): {s:.5} ± {:.5} camera units per metre (3σ)", 3.0 * sd);
-        }
-    }
-    match (result.time_offset_estimated, result.time_offset_std) {
-        (true, Some(sd)) => {
-            println!("  time offset: {:.4} s ± {:.4} s (3σ), t_lidar = t_camera + offset", result.time_offset, 3.0 * sd)
-        }
-        _ => println!("  time offset: {:.4} s (given)", result.time_offset),
-    }
-    for w in &result.warnings {
-        println!("warning: {w}");
-    }
+    print!("{}", rigcal::calibrate::config_run::summary(&a.lidar_frame, &a.camera_frame, &result));
     println!("wrote {}", a.out.display());
+    Ok(())
+}
+
+/// `rigcal calibrate CONFIG [--out DIR]`.
+pub fn run_config_command(config: &std::path::Path, out: Option<PathBuf>) -> anyhow::Result<()> {
+    let loaded = rigcal::config::load_config(config).map_err(|e| anyhow::Error::new(InputError(Box::new(e))))?;
+    let folder = out.unwrap_or_else(|| loaded.output_folder());
+    let bar = ProgressBar::new_spinner();
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed}] {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+    );
+    bar.enable_steady_tick(Duration::from_millis(120));
+    let run = rigcal::calibrate::config_run::run_config(&loaded, &mut |pair, stage| {
+        bar.set_message(format!("{pair}: {}", stage.label()))
+    });
+    bar.finish_and_clear();
+    let run = run.map_err(|e| {
+        if e.is_input_error() {
+            anyhow::Error::new(InputError(Box::new(e)))
+        } else {
+            anyhow::Error::new(e).context("calibration failed")
+        }
+    })?;
+    let written =
+        run.write(&loaded, &folder).with_context(|| format!("writing the results to {}", folder.display()))?;
+    for p in &run.pairs {
+        print!("{}", rigcal::calibrate::config_run::summary(&p.reference, &p.target, &p.result));
+    }
+    for w in &written {
+        println!("wrote {}", w.display());
+    }
     Ok(())
 }

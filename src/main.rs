@@ -87,7 +87,8 @@ enum Command {
         /// Half-width of the automatic time-offset search, seconds.
         #[arg(long, default_value_t = 0.2)]
         time_offset_range: f64,
-        /// two-stage (camera trajectory with the LiDAR prior, then AX=XB; the paper) or joint.
+        /// two-stage (camera trajectory with the LiDAR prior, then AX=XB; the paper), joint, or
+        /// sliding-window (the joint problem online over a window, old poses marginalized).
         #[arg(long, default_value = "two-stage")]
         mode: String,
         /// Parent / child frame names written to the output.
@@ -99,6 +100,15 @@ enum Command {
         /// The result file (written atomically: nothing is left on failure).
         #[arg(long, default_value = "calibration.json")]
         out: PathBuf,
+    },
+    /// Run the calibration a TOML config defines (sensors, sources, pairs, mode): writes the
+    /// config's result files (calibration.json / .yaml, URDF, static-tf) and report.txt.
+    Calibrate {
+        /// The config (see configs/ for annotated examples).
+        config: PathBuf,
+        /// Output folder (default: the config's `output.folder`, relative to the config).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Show what a recording or data file holds: a bag's topics, types, counts, rates and time
     /// range (like `ros2 bag info`), a point cloud's fields and size, or a trajectory's poses,
@@ -140,6 +150,7 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Calibrate { config, out } => handeye::run_config_command(&config, out),
         Command::Handeye {
             lidar,
             camera,

@@ -36,7 +36,7 @@ fn monocular_handheld_recording_in_both_modes() {
     let (lidar, camera) = s.generate();
     write(dir.path(), "lidar.tum", &lidar);
     write(dir.path(), "camera.tum", &camera);
-    for mode in ["two-stage", "joint"] {
+    for mode in ["two-stage", "joint", "sliding-window"] {
         let (code, stdout, stderr) = handeye(dir.path(), "lidar.tum", "camera.tum", &["--mode", mode]);
         assert_eq!(code, 0, "{stderr}");
         assert!(stdout.contains("3σ rotation") && stdout.contains("camera scale (segment 0)"), "{stdout}");
@@ -52,6 +52,9 @@ fn monocular_handheld_recording_in_both_modes() {
         assert_eq!(est.mode, mode);
         assert!(est.inliers > 40 && est.motion_pairs >= est.inliers, "{est:?}");
         assert!(!out.observability.translation_weakly_observable && !out.observability.rotation_weakly_observable);
+        if mode == "sliding-window" {
+            assert!(stdout.contains("sliding window: ") && stdout.contains(" updates from t = "), "{stdout}");
+        }
     }
 }
 
@@ -122,4 +125,26 @@ fn bad_input_exits_2_and_writes_nothing() {
     assert_eq!(code, 2, "{stderr}");
     assert!(stderr.contains("degenerate") || stderr.contains("rotat"), "{stderr}");
     assert!(!d.join("calib/calibration.json").exists());
+}
+
+/// With the feature `certify`, the closed form's SDP relaxation certifies its global optimum on
+/// a handheld recording, and the certified optimum agrees with the final estimate.
+#[cfg(feature = "certify")]
+#[test]
+fn certificate_is_reported_with_the_feature() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("calib")).unwrap();
+    let s = Scenario { scale: 1.8, ..Scenario::handheld(8) };
+    let (lidar, camera) = s.generate();
+    write(dir.path(), "lidar.tum", &lidar);
+    write(dir.path(), "camera.tum", &camera);
+    let (code, _, stderr) = handeye(dir.path(), "lidar.tum", "camera.tum", &[]);
+    assert_eq!(code, 0, "{stderr}");
+    let out: CalibrationOutput =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("calib/calibration.json")).unwrap()).unwrap();
+    let c = out.extrinsics[0].estimation.as_ref().unwrap().certificate.clone().expect("certificate");
+    assert!(c.certified, "{c:?}");
+    assert!(c.relative_gap < 1e-6 && c.eigenvalue_ratio < 1e-3, "{c:?}");
+    assert!(c.rotation_to_final_deg < 0.5 && c.translation_to_final_m < 0.1, "{c:?}");
+    assert!((c.scale / 1.8 - 1.0).abs() < 0.05, "{c:?}");
 }

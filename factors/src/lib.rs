@@ -20,6 +20,8 @@ pub mod chordal_initialization;
 pub mod directional_prior_se3;
 pub mod g2o;
 pub mod hand_eye;
+#[cfg(feature = "certify")]
+pub mod hand_eye_certify;
 pub mod hand_eye_closed_form;
 pub mod lidar_board_plane;
 pub mod lidar_trajectory_prior;

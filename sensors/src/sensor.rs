@@ -95,6 +95,22 @@ pub enum SensorError {
     },
 }
 
+/// How a sensor's trajectory enters a trajectory-based (hand-eye) calibration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrajectoryHints {
+    /// The trajectory is metric (LiDAR odometry, ground truth, stereo / RGB-D VO); else its scale
+    /// (units per metre) is estimated.
+    pub metric: bool,
+    /// The speed-dependent VO noise (eq. 13), for a camera.
+    pub vo_noise: Option<rigcal_factors::SpeedDependentNoise>,
+}
+
+impl Default for TrajectoryHints {
+    fn default() -> Self {
+        Self { metric: true, vo_noise: None }
+    }
+}
+
 /// A sensor of the rig; see the module documentation.
 #[typetag::serde(tag = "type")]
 pub trait Sensor: fmt::Debug + Send + Sync {
@@ -112,6 +128,10 @@ pub trait Sensor: fmt::Debug + Send + Sync {
 
     /// Adds the sensor's variables and factors for `data` to `problem`.
     fn contribute(&self, data: &SensorData, problem: &mut CalibrationProblem) -> Result<(), SensorError>;
+    /// How its trajectory enters a hand-eye calibration (default: metric, no VO noise).
+    fn trajectory_hints(&self) -> Result<TrajectoryHints, SensorError> {
+        Ok(TrajectoryHints::default())
+    }
 }
 
 /// Checks that a setting is a finite value `> 0`.

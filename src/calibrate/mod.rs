@@ -10,9 +10,14 @@
 //! * [`trajectory_fusion`]: the camera trajectory optimized with the LiDAR trajectory as prior
 //!   (two-stage stage one; with `X` and `δ` free, the joint problem).
 //! * [`pipeline`]: the whole calibration from two trajectories, in the mode asked for.
+//! * [`sliding_window`]: the extrinsic estimated online over a moving window, old camera poses
+//!   marginalized into a prior.
+//! * [`config_run`]: every pair of a TOML config through the pipeline; result files and report.
 
 pub mod association;
+pub mod config_run;
 pub mod pipeline;
 pub mod refine;
+pub mod sliding_window;
 pub mod time_offset;
 pub mod trajectory_fusion;

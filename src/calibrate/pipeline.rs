@@ -16,13 +16,14 @@
 //! Bad input (too few poses, no overlap in time, non-increasing or non-finite stamps, too few
 //! motion pairs, too little rotation) is an error naming the trajectory and what was expected.
 
-use super::association::{associate, detect_jumps, motion_pairs, AssociationSettings, Gap};
+use super::association::{associate, detect_jumps, motion_pairs, AssociationSettings, Gap, Side};
 use super::refine::{refine, PairStamps, RefineInput, RefineSettings, Refined, WeakDirection};
+use super::sliding_window::{sliding_window_calibration, SlidingWindowOptions, WindowUpdate};
 use super::time_offset::{estimate_time_offset, TimeOffsetSearch};
 use super::trajectory_fusion::{fuse, FusionInput, FusionSettings};
 use crate::calibration_output::{
-    CovarianceOutput, EstimationOutput, ExtrinsicOutput, ObservabilityOutput, TransformOutput,
-    WeakDirection as WeakOutput,
+    CertificateOutput as Certificate, CovarianceOutput, EstimationOutput, ExtrinsicOutput, ObservabilityOutput,
+    TransformOutput, WeakDirection as WeakOutput,
 };
 use nalgebra::{Matrix6, Vector6};
 use rigcal_engine::SE3;
@@ -55,6 +56,9 @@ pub enum Mode {
     TwoStage,
     /// One problem with camera poses, extrinsic, scales and time offset.
     Joint,
+    /// The joint problem over a moving time window, old camera poses marginalized: the
+    /// extrinsic estimated online, converging as data arrives.
+    SlidingWindow,
 }
 
 impl std::fmt::Display for Mode {
@@ -62,6 +66,7 @@ impl std::fmt::Display for Mode {
         f.write_str(match self {
             Mode::TwoStage => "two-stage",
             Mode::Joint => "joint",
+            Mode::SlidingWindow => "sliding-window",
         })
     }
 }
@@ -85,8 +90,12 @@ pub struct PipelineSettings {
     pub vo_noise: SpeedDependentNoise,
     /// Prior on the extrinsic (mean, covariance), also where weak directions are held.
     pub prior: Option<(SE3, Matrix6<f64>)>,
+    /// Initial extrinsic for the refinement (else the closed-form solution).
+    pub initial: Option<SE3>,
     /// Fewest motion pairs accepted.
     pub min_pairs: usize,
+    /// Window length and step of the sliding-window mode, seconds.
+    pub sliding_window: (f64, f64),
 }
 
 impl Default for PipelineSettings {
@@ -104,7 +113,9 @@ impl Default for PipelineSettings {
                 .expect("positive default VO noise"),
             refine,
             prior: None,
+            initial: None,
             min_pairs: 10,
+            sliding_window: (10.0, 2.0),
         }
     }
 }
@@ -124,6 +135,8 @@ pub enum Stage {
     Fusion,
     /// Hand-eye on the fused trajectory (two-stage stage two).
     FusedHandEye,
+    /// The sliding-window estimate.
+    SlidingWindow,
     /// The joint problem.
     Joint,
 }
@@ -139,6 +152,7 @@ impl Stage {
             Stage::Fusion => "camera trajectory with the LiDAR prior (stage 1)",
             Stage::FusedHandEye => "hand-eye on the fused trajectory (stage 2)",
             Stage::Joint => "joint problem (camera poses, extrinsic, scales, time offset)",
+            Stage::SlidingWindow => "sliding window (joint problem, old poses marginalized)",
         }
     }
 }
@@ -184,6 +198,10 @@ pub struct PipelineResult {
     pub segments: usize,
     /// Gaps found.
     pub gaps: Vec<Gap>,
+    /// The SDP certificate of the closed form (feature `certify`, one VO segment).
+    pub certificate: Option<Certificate>,
+    /// The sliding-window updates (empty in the other modes).
+    pub window_updates: Vec<WindowUpdate>,
     /// Warnings for the user.
     pub warnings: Vec<String>,
 }
@@ -209,6 +227,9 @@ pub enum PipelineError {
     /// The trajectory fusion failed.
     #[error("{0}")]
     Fusion(#[from] super::trajectory_fusion::FusionError),
+    /// The sliding-window estimation failed.
+    #[error("sliding window: {0}")]
+    SlidingWindow(#[from] super::sliding_window::SlidingWindowError),
 }
 
 /// Checks one input trajectory: at least 3 poses, finite, strictly increasing stamps.
@@ -337,16 +358,18 @@ pub fn calibrate_trajectories(
             settings.min_pairs
         )));
     }
-    for g in &assoc.gaps {
-        warnings.push(format!(
-            "{} trajectory gap from {:.3} to {:.3} s: no motion pair spans it",
-            match g.side {
-                super::association::Side::Reference => "LiDAR",
-                super::association::Side::Target => "camera",
-            },
-            g.start,
-            g.end
-        ));
+    for (side, name) in [(Side::Reference, "LiDAR"), (Side::Target, "camera")] {
+        let gaps: Vec<&Gap> = assoc.gaps.iter().filter(|g| g.side == side).collect();
+        if let Some(longest) = gaps.iter().max_by(|a, b| (a.end - a.start).total_cmp(&(b.end - b.start))) {
+            let total: f64 = gaps.iter().map(|g| g.end - g.start).sum();
+            warnings.push(format!(
+                "{} gap(s) in the {name} trajectory ({total:.1} s in all, the longest {:.1} s from {:.3} s): no motion \
+                 pair spans them",
+                gaps.len(),
+                longest.end - longest.start,
+                longest.start
+            ));
+        }
     }
     let segments_n = assoc.jumps.len() + 1;
     if !assoc.jumps.is_empty() {
@@ -404,7 +427,7 @@ pub fn calibrate_trajectories(
             lidar_covariances: lidar_cov,
             camera: &camera_snippet,
             pairs: &stamps,
-            extrinsic: cf.solution.extrinsic,
+            extrinsic: settings.initial.unwrap_or(cf.solution.extrinsic),
             scales: &cf.solution.scales,
             time_offset: delta0,
             prior: settings.prior,
@@ -482,6 +505,8 @@ pub fn calibrate_trajectories(
                 information_eigenvalues: stage2.information_eigenvalues,
                 segments: segments_n,
                 gaps: assoc.gaps.clone(),
+                certificate: None,
+                window_updates: Vec::new(),
                 warnings,
             }
         }
@@ -524,11 +549,63 @@ pub fn calibrate_trajectories(
                 information_eigenvalues: refined.information_eigenvalues,
                 segments: segments_n,
                 gaps: assoc.gaps.clone(),
+                certificate: None,
+                window_updates: Vec::new(),
+                warnings,
+            }
+        }
+        Mode::SlidingWindow => {
+            progress(Stage::SlidingWindow);
+            let mut options =
+                SlidingWindowOptions::new(settings.vo_noise.clone(), settings.refine.lidar_pose_covariance);
+            options.window_s = settings.sliding_window.0;
+            options.step_s = settings.sliding_window.1;
+            options.estimate_scale = !settings.camera_metric;
+            options.estimate_time_offset = estimate_delta;
+            options.max_gap_s = settings.association.max_gap_s;
+            options.holds = refined.holds.clone();
+            let updates = sliding_window_calibration(
+                lidar,
+                camera,
+                &segments,
+                refined.extrinsic,
+                &scales_init,
+                refined.time_offset,
+                &options,
+            )?;
+            let last = updates
+                .last()
+                .cloned()
+                .ok_or_else(|| PipelineError::Degenerate("the recording is shorter than one sliding window".into()))?;
+            PipelineResult {
+                mode: Mode::SlidingWindow,
+                extrinsic: last.extrinsic,
+                covariance: last.covariance,
+                scales: if settings.camera_metric { vec![1.0] } else { last.scales.clone() },
+                scale_std: if settings.camera_metric { Vec::new() } else { last.scale_std.clone() },
+                time_offset: last.time_offset,
+                time_offset_std: last.time_offset_std,
+                time_offset_estimated: estimate_delta,
+                initial_extrinsic: cf.solution.extrinsic,
+                pairs: pairs.len(),
+                ransac_inliers,
+                inliers,
+                vo_factors: 0,
+                vo_outliers: 0,
+                weak: refined.weak.clone(),
+                observability_threshold: rs.observability_threshold,
+                information_eigenvalues: refined.information_eigenvalues,
+                segments: segments_n,
+                gaps: assoc.gaps.clone(),
+                certificate: None,
+                window_updates: updates,
                 warnings,
             }
         }
     };
     let mut result = result;
+    let inlier_pairs: Vec<_> = pairs.iter().zip(&cf.inliers).filter(|(_, &i)| i).map(|(p, _)| *p).collect();
+    certify(&inlier_pairs, settings.camera_metric, &mut result);
     if result.vo_factors > 0 && result.vo_outliers * 10 > result.vo_factors {
         result.warnings.push(format!(
             "{} of {} VO steps disagree with the LiDAR trajectory beyond χ² {:.1}: check the camera trajectory",
@@ -590,6 +667,7 @@ impl PipelineResult {
                 vo_steps: self.vo_factors,
                 vo_outliers: self.vo_outliers,
                 initial_transform: TransformOutput::from_se3(&self.initial_extrinsic),
+                certificate: self.certificate.clone(),
                 warnings: self.warnings.clone(),
             }),
         }
@@ -601,3 +679,38 @@ impl PipelineResult {
         ([d[0].to_degrees(), d[1].to_degrees(), d[2].to_degrees()], [d[3], d[4], d[5]])
     }
 }
+
+/// Runs the SDP certificate on `pairs` (feature `certify`) and records it in `result`.
+#[cfg(feature = "certify")]
+fn certify(pairs: &[rigcal_factors::MotionPair], metric: bool, result: &mut PipelineResult) {
+    use rigcal_factors::hand_eye_certify::{certify_hand_eye, CertifyError, CertifyOptions};
+    let options = CertifyOptions { estimate_scale: !metric, ..CertifyOptions::default() };
+    match certify_hand_eye(pairs, &options) {
+        Ok(c) => {
+            let e = c.extrinsic.between(&result.extrinsic);
+            if !c.certified {
+                result.warnings.push(format!(
+                    "the SDP relaxation of the closed form is not tight (relative gap {:.1e}, λ₂/λ₁ {:.1e}): no global \
+                     optimality certificate (expected for planar motion with unknown scale)",
+                    c.relative_gap, c.eigenvalue_ratio
+                ));
+            }
+            result.certificate = Some(Certificate {
+                certified: c.certified,
+                relative_gap: c.relative_gap,
+                eigenvalue_ratio: c.eigenvalue_ratio,
+                rotation_to_final_deg: e.rotation.log().norm().to_degrees(),
+                translation_to_final_m: e.translation.norm(),
+                scale: c.scale,
+            });
+        }
+        Err(CertifyError::MultipleSegments { .. }) => result
+            .warnings
+            .push("no SDP certificate: it covers one VO segment (one scale), the camera trajectory has several".into()),
+        Err(e) => result.warnings.push(format!("no SDP certificate: {e}")),
+    }
+}
+
+/// Without the feature `certify` there is no certificate.
+#[cfg(not(feature = "certify"))]
+fn certify(_pairs: &[rigcal_factors::MotionPair], _metric: bool, _result: &mut PipelineResult) {}

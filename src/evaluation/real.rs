@@ -15,14 +15,15 @@ use std::path::Path;
 
 /// Reads a ground truth and an estimate and builds the (LiDAR, camera) pair for `extrinsic`,
 /// the LiDAR sampled at `lidar_rate_hz` (every k-th ground-truth pose); repeated ground-truth
-/// stamps keep the first pose.
+/// stamps keep the first pose. KITTI files without a times file get stamps `k · kitti_period`.
 pub fn ground_truth_case(
     groundtruth: &Path,
     estimate: &Path,
     extrinsic: &SE3,
     lidar_rate_hz: f64,
+    kitti_period: Option<f64>,
 ) -> Result<(Trajectory, Trajectory), ReadError> {
-    let options = ReadOptions { duplicate_stamps: DuplicateStamps::KeepFirst, ..ReadOptions::default() };
+    let options = ReadOptions { duplicate_stamps: DuplicateStamps::KeepFirst, kitti_period, ..ReadOptions::default() };
     let gt = read_trajectory_with(groundtruth, None, &options)?;
     let camera = read_trajectory_with(estimate, None, &options)?;
     let n = gt.stamps.len();

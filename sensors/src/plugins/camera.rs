@@ -118,6 +118,13 @@ impl Sensor for Camera {
         Ok(SensorData { trajectory: Some(self.trajectory.load(base_dir)?), ..SensorData::default() })
     }
 
+    fn trajectory_hints(&self) -> Result<crate::sensor::TrajectoryHints, SensorError> {
+        Ok(crate::sensor::TrajectoryHints {
+            metric: self.metric,
+            vo_noise: Some(self.vo_noise.speed_dependent(&self.name)?),
+        })
+    }
+
     fn contribute(&self, data: &SensorData, problem: &mut CalibrationProblem) -> Result<(), SensorError> {
         let vo = data.trajectory.as_ref().ok_or_else(|| SensorError::Config {
             field: self.name.clone(),

@@ -1,0 +1,301 @@
+//! `rigcal calibrate CONFIG.toml`: every `[[calibrate]]` pair of a config through the trajectory
+//! pipeline ([`super::pipeline`]), then the result files and a human-readable report.
+//!
+//! Each sensor is checked and loaded by its plugin and contributes to a
+//! [`CalibrationProblem`] (which registers reference trajectories with their covariances). For a
+//! pair `T_reference_target`, the reference's trajectory (with the covariances its `noise` or
+//! source gives) plays the LiDAR, the target's trajectory the camera; the target's plugin says
+//! whether it is metric and gives its VO noise ([`rigcal_sensors::TrajectoryHints`]). The
+//! config's solve settings (mode, robust kernel, observability threshold, optimizer) and the
+//! pair's initial value, prior and time-offset settings are applied.
+
+use super::pipeline::{
+    calibrate_trajectories, Mode, PipelineError, PipelineResult, PipelineSettings, Stage, TimeOffsetMode,
+};
+use crate::calibration_output::{write_files_atomically, CalibrationOutput, OutputError};
+use crate::config::{Algorithm, KernelKind, LoadedConfig, SolveMode};
+use rigcal_engine::{RobustKernel, SolverKind};
+use rigcal_sensors::{CalibrationProblem, SensorData, SensorError};
+use std::collections::HashMap;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+/// One calibrated pair.
+#[derive(Clone, Debug)]
+pub struct PairResult {
+    /// Reference (parent) sensor.
+    pub reference: String,
+    /// Target (child) sensor.
+    pub target: String,
+    /// The estimate.
+    pub result: PipelineResult,
+}
+
+/// A whole config's calibration.
+#[derive(Clone, Debug)]
+pub struct ConfigRun {
+    /// Per pair, in config order.
+    pub pairs: Vec<PairResult>,
+    /// The content of `calibration.json` / `.yaml` / URDF / static-tf.
+    pub output: CalibrationOutput,
+}
+
+/// Why a config could not be calibrated.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigRunError {
+    /// A sensor's settings or data are wrong.
+    #[error("{config}: sensors[{index}] (`{sensor}`): {error}")]
+    Sensor {
+        /// The config file.
+        config: PathBuf,
+        /// Index in `[[sensors]]`.
+        index: usize,
+        /// The sensor.
+        sensor: String,
+        /// What went wrong.
+        error: Box<SensorError>,
+    },
+    /// A pair cannot be calibrated from the sensors it names.
+    #[error("{config}: calibrate[{index}] ({reference} → {target}): {message}")]
+    Pair {
+        /// The config file.
+        config: PathBuf,
+        /// Index in `[[calibrate]]`.
+        index: usize,
+        /// Reference sensor.
+        reference: String,
+        /// Target sensor.
+        target: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The pipeline failed on a pair.
+    #[error("{config}: calibrate[{index}] ({reference} → {target}): {error}")]
+    Pipeline {
+        /// The config file.
+        config: PathBuf,
+        /// Index in `[[calibrate]]`.
+        index: usize,
+        /// Reference sensor.
+        reference: String,
+        /// Target sensor.
+        target: String,
+        /// What went wrong.
+        error: Box<PipelineError>,
+    },
+    /// The results could not be rendered or written.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}
+
+impl ConfigRunError {
+    /// Whether the error is in the user's input (config, data), not in rigcal.
+    pub fn is_input_error(&self) -> bool {
+        match self {
+            ConfigRunError::Sensor { .. } | ConfigRunError::Pair { .. } => true,
+            ConfigRunError::Pipeline { error, .. } => !matches!(
+                **error,
+                PipelineError::Refine(_) | PipelineError::Fusion(_) | PipelineError::SlidingWindow(_)
+            ),
+            ConfigRunError::Output(_) => false,
+        }
+    }
+}
+
+/// Calibrates every pair of `loaded`; `progress(pair, stage)` is called at each stage.
+pub fn run_config(loaded: &LoadedConfig, progress: &mut dyn FnMut(&str, Stage)) -> Result<ConfigRun, ConfigRunError> {
+    let cfg = &loaded.config;
+    let mut problem = CalibrationProblem::new();
+    let mut data: HashMap<String, SensorData> = HashMap::new();
+    for (index, sensor) in cfg.sensors.iter().enumerate() {
+        let err = |error| ConfigRunError::Sensor {
+            config: loaded.path.clone(),
+            index,
+            sensor: sensor.name().to_string(),
+            error: Box::new(error),
+        };
+        sensor.check(&format!("sensors[{index}]")).map_err(err)?;
+        let d = sensor.load(&loaded.base_dir).map_err(err)?;
+        sensor.contribute(&d, &mut problem).map_err(err)?;
+        data.insert(sensor.name().to_string(), d);
+    }
+    let solve = &cfg.solve;
+    let mode = match solve.mode {
+        SolveMode::TwoStage => Mode::TwoStage,
+        SolveMode::Joint => Mode::Joint,
+        SolveMode::SlidingWindow => Mode::SlidingWindow,
+    };
+    let mut pairs = Vec::new();
+    let mut extrinsics = Vec::new();
+    for (index, pair) in cfg.calibrate.iter().enumerate() {
+        let pair_err = |message: String| ConfigRunError::Pair {
+            config: loaded.path.clone(),
+            index,
+            reference: pair.reference.clone(),
+            target: pair.target.clone(),
+            message,
+        };
+        let reference = problem
+            .reference_trajectory(&pair.reference)
+            .map(|r| r.trajectory.clone())
+            .or_else(|| data.get(&pair.reference).and_then(|d| d.trajectory.clone()))
+            .ok_or_else(|| pair_err(format!("sensor `{}` has no trajectory to serve as reference", pair.reference)))?;
+        let target = data
+            .get(&pair.target)
+            .and_then(|d| d.trajectory.clone())
+            .ok_or_else(|| pair_err(format!("sensor `{}` has no trajectory", pair.target)))?;
+        let target_sensor = cfg.sensor(&pair.target).ok_or_else(|| pair_err(format!("no sensor `{}`", pair.target)))?;
+        let hints = target_sensor.trajectory_hints().map_err(|error| ConfigRunError::Sensor {
+            config: loaded.path.clone(),
+            index: cfg.sensors.iter().position(|s| s.name() == pair.target).unwrap_or(0),
+            sensor: pair.target.clone(),
+            error: Box::new(error),
+        })?;
+        let mut settings = PipelineSettings { camera_metric: hints.metric, mode, ..PipelineSettings::default() };
+        if let Some(n) = hints.vo_noise {
+            settings.vo_noise = n;
+        }
+        settings.time_offset = if pair.time_offset.estimate {
+            TimeOffsetMode::Auto { center_s: pair.time_offset.initial_s.0, range_s: pair.time_offset.range_s.0 }
+        } else {
+            TimeOffsetMode::Fixed(pair.time_offset.initial_s.0)
+        };
+        settings.refine.robust = match solve.robust_kernel.kind {
+            KernelKind::None => None,
+            KernelKind::Huber => Some(RobustKernel::Huber(solve.robust_kernel.threshold.0)),
+            KernelKind::Cauchy => Some(RobustKernel::Cauchy(solve.robust_kernel.threshold.0)),
+        };
+        settings.refine.observability_threshold = solve.observability_threshold.0;
+        settings.refine.solver.max_iterations = solve.optimizer.max_iterations as usize;
+        settings.refine.solver.function_tolerance = solve.optimizer.function_tolerance.0;
+        settings.refine.solver.threads = solve.optimizer.threads;
+        settings.refine.solver.solver = match solve.optimizer.algorithm {
+            Algorithm::LevenbergMarquardt => SolverKind::LevenbergMarquardt,
+            Algorithm::GaussNewton => SolverKind::GaussNewton,
+            Algorithm::Dogleg => SolverKind::Dogleg,
+        };
+        if let Some(sw) = &solve.sliding_window {
+            settings.sliding_window = (sw.window_s.0, sw.step_s.0);
+        }
+        if let Some(initial) = &pair.initial {
+            let x = initial.to_se3().map_err(|m| pair_err(format!("initial: {m}")))?;
+            settings.initial = Some(x);
+            if let Some(noise) = &pair.prior {
+                let r = noise.rotation_deg.to_radians();
+                let t = noise.translation_m;
+                let cov =
+                    nalgebra::Matrix6::from_diagonal(&nalgebra::Vector6::new(r * r, r * r, r * r, t * t, t * t, t * t));
+                settings.prior = Some((x, cov));
+            }
+        } else if pair.prior.is_some() {
+            return Err(pair_err("prior: a prior needs `initial` (its mean)".into()));
+        }
+        let label = format!("{} → {}", pair.reference, pair.target);
+        let result = calibrate_trajectories(&reference, &target, &settings, &mut |stage| progress(&label, stage))
+            .map_err(|source| ConfigRunError::Pipeline {
+                config: loaded.path.clone(),
+                index,
+                reference: pair.reference.clone(),
+                target: pair.target.clone(),
+                error: Box::new(source),
+            })?;
+        extrinsics.push(result.to_output(&pair.reference, &pair.target));
+        pairs.push(PairResult { reference: pair.reference.clone(), target: pair.target.clone(), result });
+    }
+    let output = CalibrationOutput::new(extrinsics)?;
+    Ok(ConfigRun { pairs, output })
+}
+
+impl ConfigRun {
+    /// The human-readable report (`report.txt`): per pair the extrinsic, 3σ per axis, scale,
+    /// time offset, evidence and warnings.
+    pub fn report(&self, loaded: &LoadedConfig) -> String {
+        let mut s = String::new();
+        let _ = writeln!(s, "rigcal {} calibration report", env!("CARGO_PKG_VERSION"));
+        let _ = writeln!(s, "config: {}", loaded.path.display());
+        if let Some(d) = &loaded.config.description {
+            let _ = writeln!(s, "description: {d}");
+        }
+        for p in &self.pairs {
+            s.push('\n');
+            s.push_str(&summary(&p.reference, &p.target, &p.result));
+        }
+        s
+    }
+
+    /// Writes the config's output formats and `report.txt` into `folder`, all or nothing.
+    pub fn write(&self, loaded: &LoadedConfig, folder: &std::path::Path) -> Result<Vec<PathBuf>, OutputError> {
+        let mut files = Vec::new();
+        for f in &loaded.config.output.formats {
+            let (name, content) = self.output.render(*f)?;
+            files.push((name.to_string(), content.into_bytes()));
+        }
+        files.push(("report.txt".to_string(), self.report(loaded).into_bytes()));
+        write_files_atomically(folder, &files)
+    }
+}
+
+/// The summary of one pair, as printed by the CLI and written to the report.
+pub fn summary(parent: &str, child: &str, r: &PipelineResult) -> String {
+    let mut s = String::new();
+    let q = r.extrinsic.rotation.quaternion();
+    let sign = if q.w < 0.0 { -1.0 } else { 1.0 };
+    let t = r.extrinsic.translation;
+    let (sr, st) = r.three_sigma();
+    let _ = writeln!(
+        s,
+        "T_{parent}_{child} ({} mode; {} motion pairs, {} kept by RANSAC, {} inliers at the solution):",
+        r.mode, r.pairs, r.ransac_inliers, r.inliers
+    );
+    let _ = writeln!(s, "  q_xyzw  [{:.6}, {:.6}, {:.6}, {:.6}]", sign * q.i, sign * q.j, sign * q.k, sign * q.w);
+    let _ = writeln!(s, "  t_xyz_m [{:.4}, {:.4}, {:.4}]", t.x, t.y, t.z);
+    let _ = writeln!(
+        s,
+        "  3σ rotation (deg, camera axes) [{:.3}, {:.3}, {:.3}], translation (m) [{:.4}, {:.4}, {:.4}]",
+        sr[0], sr[1], sr[2], st[0], st[1], st[2]
+    );
+    if r.scale_std.is_empty() {
+        let _ = writeln!(s, "  camera metric (scale 1)");
+    } else {
+        for (k, (v, sd)) in r.scales.iter().zip(&r.scale_std).enumerate() {
+            let _ = writeln!(s, "  camera scale (segment {k}): {v:.5} ± {:.5} camera units per metre (3σ)", 3.0 * sd);
+        }
+    }
+    match (r.time_offset_estimated, r.time_offset_std) {
+        (true, Some(sd)) => {
+            let _ = writeln!(
+                s,
+                "  time offset: {:.4} s ± {:.4} s (3σ), t_{parent} = t_{child} + offset",
+                r.time_offset,
+                3.0 * sd
+            );
+        }
+        _ => {
+            let _ = writeln!(s, "  time offset: {:.4} s (given)", r.time_offset);
+        }
+    }
+    if let (Some(first), Some(last)) = (r.window_updates.first(), r.window_updates.last()) {
+        let worst = |u: &super::sliding_window::WindowUpdate| {
+            (0..3).map(|i| u.covariance[(i, i)].max(0.0).sqrt().to_degrees()).fold(0.0, f64::max)
+        };
+        let _ = writeln!(
+            s,
+            "  sliding window: {} updates from t = {:.1} to {:.1} s; largest rotation σ {:.3}° → {:.3}°",
+            r.window_updates.len(),
+            first.t_end,
+            last.t_end,
+            worst(first),
+            worst(last)
+        );
+    }
+    if r.vo_factors > 0 {
+        let _ = writeln!(s, "  VO steps: {} ({} inconsistent with the reference)", r.vo_factors, r.vo_outliers);
+    }
+    if r.weak.is_empty() {
+        let _ = writeln!(s, "  observability: every direction determined");
+    }
+    for w in &r.warnings {
+        let _ = writeln!(s, "warning: {w}");
+    }
+    s
+}
