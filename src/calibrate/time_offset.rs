@@ -145,49 +145,51 @@ impl Gridded {
         let mean = self.values.iter().sum::<f64>() / n;
         (self.values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt()
     }
+}
 
-    fn end(&self) -> f64 {
-        self.t0 + (self.values.len().saturating_sub(1)) as f64 * self.h
+/// The camera signal resampled for candidate offsets `δ_j = center + j h`: on the common grid
+/// step `h`, the camera sample for LiDAR time `t_k = t0_L + k h` is at index
+/// `u = (t_k − δ_j − t0_C) / h = k − j + base`, `base = (t0_L − center − t0_C) / h`, whose
+/// fractional part `f` does not depend on `k` or `j`. So the camera signal is interpolated at
+/// fraction `f` once (`shifted[i] = c[i] (1 − f) + c[i + 1] f`) and every candidate is an
+/// integer shift `i = k − j + ⌊base⌋`: no per-sample division or rounding.
+struct Shifted {
+    values: Vec<f64>,
+    /// `⌊base⌋`.
+    origin: i64,
+}
+
+impl Shifted {
+    fn new(lidar: &Gridded, camera: &Gridded, center: f64) -> Self {
+        let base = (lidar.t0 - center - camera.t0) / lidar.h;
+        let origin = base.floor();
+        let f = base - origin;
+        let values = camera.values.windows(2).map(|w| w[0] * (1.0 - f) + w[1] * f).collect();
+        Self { values, origin: origin as i64 }
     }
 }
 
-/// Pearson correlation of `lidar(t)` and `camera(t − δ)` on the LiDAR grid; `None` when the
-/// overlap is shorter than `min_overlap`.
-fn correlation(lidar: &Gridded, camera: &Gridded, delta: f64, min_overlap: f64) -> Option<f64> {
-    // camera sample index for lidar time t: (t − δ − c.t0) / h
-    let start = (camera.t0 + delta).max(lidar.t0);
-    let end = (camera.end() + delta).min(lidar.end());
-    if end - start < min_overlap {
+/// Pearson correlation of `lidar(t)` and `camera(t − δ_j)` on the LiDAR grid (see [`Shifted`]);
+/// `None` when the overlap is shorter than `min_overlap` seconds.
+fn correlation(lidar: &Gridded, camera: &Shifted, j: i64, min_overlap: f64) -> Option<f64> {
+    // Valid k: 0 ≤ k < len_L and 0 ≤ k − j + origin < len_C'.
+    let shift = camera.origin - j;
+    let k0 = (-shift).max(0);
+    let k1 = (lidar.values.len() as i64).min(camera.values.len() as i64 - shift);
+    if k1 - k0 < 3 || ((k1 - k0 - 1) as f64) * lidar.h < min_overlap {
         return None;
     }
-    let h = lidar.h;
-    let k0 = ((start - lidar.t0) / h).ceil() as usize;
-    let k1 = ((end - lidar.t0) / h).floor() as usize;
-    let (mut sx, mut sy, mut sxx, mut syy, mut sxy, mut n) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-    for k in k0..=k1.min(lidar.values.len() - 1) {
-        let t = lidar.t0 + k as f64 * h;
-        let u = (t - delta - camera.t0) / camera.h;
-        let i = u.floor();
-        if i < 0.0 {
-            continue;
-        }
-        let i = i as usize;
-        if i + 1 >= camera.values.len() {
-            break;
-        }
-        let f = u - i as f64;
-        let y = camera.values[i] * (1.0 - f) + camera.values[i + 1] * f;
-        let x = lidar.values[k];
+    let (mut sx, mut sy, mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let xs = &lidar.values[k0 as usize..k1 as usize];
+    let ys = &camera.values[(k0 + shift) as usize..(k1 + shift) as usize];
+    for (&x, &y) in xs.iter().zip(ys) {
         sx += x;
         sy += y;
         sxx += x * x;
         syy += y * y;
         sxy += x * y;
-        n += 1.0;
     }
-    if n < 3.0 {
-        return None;
-    }
+    let n = (k1 - k0) as f64;
     let cov = sxy / n - sx / n * sy / n;
     let vx = sxx / n - (sx / n).powi(2);
     let vy = syy / n - (sy / n).powi(2);
@@ -230,13 +232,16 @@ pub fn estimate_time_offset(
         }
     }
     let steps = (search.range_s / h).round() as i64;
-    let mut curve = Vec::new();
-    for j in -steps..=steps {
-        let delta = search.center_s + j as f64 * h;
-        if let Some(c) = correlation(&gl, &gc, delta, search.min_overlap_s) {
-            curve.push((delta, c));
-        }
-    }
+    let shifted = Shifted::new(&gl, &gc, search.center_s);
+    let curve: Vec<(f64, f64)> = {
+        use rayon::prelude::*;
+        (-steps..=steps)
+            .into_par_iter()
+            .filter_map(|j| {
+                correlation(&gl, &shifted, j, search.min_overlap_s).map(|c| (search.center_s + j as f64 * h, c))
+            })
+            .collect()
+    };
     let Some(best) = (0..curve.len()).max_by(|&a, &b| curve[a].1.total_cmp(&curve[b].1)) else {
         return Err(TimeOffsetError::NoOverlap {
             min_overlap_s: search.min_overlap_s,

@@ -121,7 +121,7 @@ pub struct Fused {
     pub extrinsic: SE3,
     /// Scale per segment.
     pub scales: Vec<f64>,
-    /// σ per scale.
+    /// σ per scale (infinite when `X` is held: no covariance is computed then).
     pub scale_std: Vec<f64>,
     /// `δ`.
     pub time_offset: f64,
@@ -341,10 +341,15 @@ pub fn fuse(input: &FusionInput, settings: &FusionSettings) -> Result<Fused, Fus
     if settings.time_offset_free {
         keys.push(TIME_OFFSET_KEY);
     }
-    let graph = graph_of(&built, holds);
-    let mut opt = Optimizer::new(&graph, &values, &fixed, settings.solver.clone())?;
-    let marginal = opt.marginal_covariance(&keys)?;
-    let block = |key: Key| -> Option<DMatrix<f64>> { marginal.block(key) };
+    // (Only when X is estimated: with X held (two-stage stage one) no covariance is reported.)
+    let marginal = if settings.extrinsic_free {
+        let graph = graph_of(&built, holds);
+        let mut opt = Optimizer::new(&graph, &values, &fixed, settings.solver.clone())?;
+        Some(opt.marginal_covariance(&keys)?)
+    } else {
+        None
+    };
+    let block = |key: Key| -> Option<DMatrix<f64>> { marginal.as_ref().and_then(|m| m.block(key)) };
     let covariance =
         if settings.extrinsic_free { block(EXTRINSIC_KEY).map(|m| Matrix6::from_fn(|r, c| m[(r, c)])) } else { None };
     let scalar = |key: Key| values.get::<VectorVariable>(key).map(|v| v.0[0]);
