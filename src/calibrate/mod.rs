@@ -13,9 +13,11 @@
 //! * [`sliding_window`]: the extrinsic estimated online over a moving window, old camera poses
 //!   marginalized into a prior.
 //! * [`config_run`]: every pair of a TOML config through the pipeline; result files and report.
+//! * [`input_checks`]: the checks of input trajectories shared by the entry points.
 
 pub mod association;
 pub mod config_run;
+pub mod input_checks;
 pub mod pipeline;
 pub mod refine;
 pub mod sliding_window;

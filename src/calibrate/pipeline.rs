@@ -17,6 +17,7 @@
 //! motion pairs, too little rotation) is an error naming the trajectory and what was expected.
 
 use super::association::{associate, detect_jumps, motion_pairs, AssociationSettings, Gap, Side};
+use super::input_checks::check_trajectory;
 use super::refine::{refine, PairStamps, RefineInput, RefineSettings, Refined, WeakDirection};
 use super::sliding_window::{sliding_window_calibration, SlidingWindowOptions, WindowUpdate};
 use super::time_offset::{estimate_time_offset, TimeOffsetSearch};
@@ -232,36 +233,6 @@ pub enum PipelineError {
     SlidingWindow(#[from] super::sliding_window::SlidingWindowError),
 }
 
-/// Checks one input trajectory: at least 3 poses, finite, strictly increasing stamps.
-fn check_trajectory(name: &str, t: &Trajectory) -> Result<(), PipelineError> {
-    if t.stamps.len() != t.poses.len() {
-        return Err(PipelineError::Input(format!(
-            "the {name} trajectory has {} stamps and {} poses: expected one pose per stamp",
-            t.stamps.len(),
-            t.poses.len()
-        )));
-    }
-    if t.poses.len() < 3 {
-        return Err(PipelineError::Input(format!(
-            "the {name} trajectory has {} pose(s): at least 3 are needed (and many more for a calibration)",
-            t.poses.len()
-        )));
-    }
-    for (k, (s, p)) in t.stamps.iter().zip(&t.poses).enumerate() {
-        let q = p.rotation.quaternion();
-        if !s.is_finite() || !p.translation.iter().chain(q.coords.iter()).all(|v| v.is_finite()) {
-            return Err(PipelineError::Input(format!("the {name} trajectory's pose {k} is not finite")));
-        }
-        if k > 0 && *s <= t.stamps[k - 1] {
-            return Err(PipelineError::Input(format!(
-                "the {name} trajectory's stamp {s} (pose {k}) is not after the previous one, {}: expected strictly increasing stamps",
-                t.stamps[k - 1]
-            )));
-        }
-    }
-    Ok(())
-}
-
 /// Overlap in time of the two trajectories for offsets in `[lo, hi]`; an error when even the
 /// best offset leaves less than `min_s`.
 fn check_overlap(lidar: &Trajectory, camera: &Trajectory, lo: f64, hi: f64, min_s: f64) -> Result<(), PipelineError> {
@@ -302,8 +273,8 @@ pub fn calibrate_trajectories(
     settings: &PipelineSettings,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<PipelineResult, PipelineError> {
-    check_trajectory("LiDAR", lidar)?;
-    check_trajectory("camera", camera)?;
+    check_trajectory("LiDAR", lidar).map_err(PipelineError::Input)?;
+    check_trajectory("camera", camera).map_err(PipelineError::Input)?;
     let mut warnings = Vec::new();
     let min_overlap = (5.0 * settings.association.pair_interval_s).max(5.0);
     let (lo, hi) = match settings.time_offset {
@@ -441,23 +412,47 @@ pub fn calibrate_trajectories(
     let mut fusion = FusionSettings::new(settings.vo_noise.clone(), settings.refine.lidar_pose_covariance);
     fusion.max_gap_s = settings.association.max_gap_s;
     fusion.estimate_scale = !settings.camera_metric;
-    let result = match settings.mode {
+    // The refinement's result; each mode replaces what it estimates.
+    let metric_or = |v: &[f64]| if settings.camera_metric { vec![1.0] } else { v.to_vec() };
+    let base = PipelineResult {
+        mode: settings.mode,
+        extrinsic: refined.extrinsic,
+        covariance: refined.covariance,
+        scales: metric_or(&refined.scales),
+        scale_std: if settings.camera_metric { Vec::new() } else { refined.scale_std.clone() },
+        time_offset: refined.time_offset,
+        time_offset_std: refined.time_offset_std,
+        time_offset_estimated: estimate_delta,
+        initial_extrinsic: cf.solution.extrinsic,
+        pairs: pairs.len(),
+        ransac_inliers,
+        inliers,
+        vo_factors: 0,
+        vo_outliers: 0,
+        weak: refined.weak.clone(),
+        observability_threshold: rs.observability_threshold,
+        information_eigenvalues: refined.information_eigenvalues,
+        segments: segments_n,
+        gaps: assoc.gaps.clone(),
+        certificate: None,
+        window_updates: Vec::new(),
+        warnings,
+    };
+    let fusion_input = |holds| FusionInput {
+        lidar: &lidar_snippet,
+        lidar_covariances: lidar_cov,
+        camera_stamps: &camera.stamps,
+        camera_poses: &camera.poses,
+        segments: &segments,
+        extrinsic: refined.extrinsic,
+        scales: &scales_init,
+        time_offset: refined.time_offset,
+        holds,
+    };
+    let mut result = match settings.mode {
         Mode::TwoStage => {
             progress(Stage::Fusion);
-            let fused = fuse(
-                &FusionInput {
-                    lidar: &lidar_snippet,
-                    lidar_covariances: lidar_cov,
-                    camera_stamps: &camera.stamps,
-                    camera_poses: &camera.poses,
-                    segments: &segments,
-                    extrinsic: refined.extrinsic,
-                    scales: &scales_init,
-                    time_offset: refined.time_offset,
-                    holds: &[],
-                },
-                &fusion,
-            )?;
+            let fused = fuse(&fusion_input(&[]), &fusion)?;
             progress(Stage::FusedHandEye);
             let fused_snippet = PoseSnippet::new(fused.stamps.clone(), fused.poses.clone())
                 .map_err(|e| PipelineError::Input(format!("the fused camera trajectory: {e}")))?;
@@ -483,31 +478,18 @@ pub fn calibrate_trajectories(
                 },
                 &rs2,
             )?;
+            // The scales stay the hand-eye ones: the fusion's are biased low by noisy VO steps
+            // (errors in variables; see NOTES.md).
             PipelineResult {
-                mode: Mode::TwoStage,
                 extrinsic: stage2.extrinsic,
                 covariance: stage2.covariance,
-                // The hand-eye scales: the fusion's are biased low by noisy VO steps
-                // (errors in variables; see NOTES.md).
-                scales: if settings.camera_metric { vec![1.0] } else { refined.scales.clone() },
-                scale_std: if settings.camera_metric { Vec::new() } else { refined.scale_std.clone() },
-                time_offset: delta,
-                time_offset_std: refined.time_offset_std,
-                time_offset_estimated: estimate_delta,
-                initial_extrinsic: cf.solution.extrinsic,
-                pairs: pairs.len(),
-                ransac_inliers,
                 inliers: stage2.inliers.iter().filter(|&&b| b).count(),
                 vo_factors: fused.vo_factors,
                 vo_outliers: fused.vo_outliers,
                 weak: stage2.weak.clone(),
                 observability_threshold: rs2.observability_threshold,
                 information_eigenvalues: stage2.information_eigenvalues,
-                segments: segments_n,
-                gaps: assoc.gaps.clone(),
-                certificate: None,
-                window_updates: Vec::new(),
-                warnings,
+                ..base
             }
         }
         Mode::Joint => {
@@ -515,43 +497,17 @@ pub fn calibrate_trajectories(
             let mut joint = fusion.clone();
             joint.extrinsic_free = true;
             joint.time_offset_free = estimate_delta;
-            let fused = fuse(
-                &FusionInput {
-                    lidar: &lidar_snippet,
-                    lidar_covariances: lidar_cov,
-                    camera_stamps: &camera.stamps,
-                    camera_poses: &camera.poses,
-                    segments: &segments,
-                    extrinsic: refined.extrinsic,
-                    scales: &scales_init,
-                    time_offset: refined.time_offset,
-                    holds: &refined.holds,
-                },
-                &joint,
-            )?;
+            let fused = fuse(&fusion_input(&refined.holds), &joint)?;
             PipelineResult {
-                mode: Mode::Joint,
                 extrinsic: fused.extrinsic,
                 covariance: fused.covariance.unwrap_or(refined.covariance),
-                scales: if settings.camera_metric { vec![1.0] } else { fused.scales.clone() },
+                scales: metric_or(&fused.scales),
                 scale_std: if settings.camera_metric { Vec::new() } else { fused.scale_std.clone() },
                 time_offset: fused.time_offset,
                 time_offset_std: fused.time_offset_std,
-                time_offset_estimated: estimate_delta,
-                initial_extrinsic: cf.solution.extrinsic,
-                pairs: pairs.len(),
-                ransac_inliers,
-                inliers,
                 vo_factors: fused.vo_factors,
                 vo_outliers: fused.vo_outliers,
-                weak: refined.weak.clone(),
-                observability_threshold: rs.observability_threshold,
-                information_eigenvalues: refined.information_eigenvalues,
-                segments: segments_n,
-                gaps: assoc.gaps.clone(),
-                certificate: None,
-                window_updates: Vec::new(),
-                warnings,
+                ..base
             }
         }
         Mode::SlidingWindow => {
@@ -578,32 +534,17 @@ pub fn calibrate_trajectories(
                 .cloned()
                 .ok_or_else(|| PipelineError::Degenerate("the recording is shorter than one sliding window".into()))?;
             PipelineResult {
-                mode: Mode::SlidingWindow,
                 extrinsic: last.extrinsic,
                 covariance: last.covariance,
-                scales: if settings.camera_metric { vec![1.0] } else { last.scales.clone() },
+                scales: metric_or(&last.scales),
                 scale_std: if settings.camera_metric { Vec::new() } else { last.scale_std.clone() },
                 time_offset: last.time_offset,
                 time_offset_std: last.time_offset_std,
-                time_offset_estimated: estimate_delta,
-                initial_extrinsic: cf.solution.extrinsic,
-                pairs: pairs.len(),
-                ransac_inliers,
-                inliers,
-                vo_factors: 0,
-                vo_outliers: 0,
-                weak: refined.weak.clone(),
-                observability_threshold: rs.observability_threshold,
-                information_eigenvalues: refined.information_eigenvalues,
-                segments: segments_n,
-                gaps: assoc.gaps.clone(),
-                certificate: None,
                 window_updates: updates,
-                warnings,
+                ..base
             }
         }
     };
-    let mut result = result;
     let inlier_pairs: Vec<_> = pairs.iter().zip(&cf.inliers).filter(|(_, &i)| i).map(|(p, _)| *p).collect();
     certify(&inlier_pairs, settings.camera_metric, &mut result);
     if result.vo_factors > 0 && result.vo_outliers * 10 > result.vo_factors {

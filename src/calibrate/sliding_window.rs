@@ -45,6 +45,7 @@
 //! of `X` (`[ω; v]`, camera frame, right perturbation; rad², m²) from the engine
 //! ([`Optimizer::marginal_covariance`]), i.e. the information of everything seen so far.
 
+use super::input_checks::check_trajectory;
 use super::refine::{scale_key, EXTRINSIC_KEY, TIME_OFFSET_KEY};
 use super::trajectory_fusion::camera_pose_key;
 use nalgebra::Matrix6;
@@ -208,30 +209,6 @@ fn check_options(o: &SlidingWindowOptions) -> Result<(), SlidingWindowError> {
     }
     if !(o.time_margin_s.is_finite() && o.time_margin_s >= 0.0) {
         return Err(bad("time_margin_s", o.time_margin_s, "expected a finite duration ≥ 0 s"));
-    }
-    Ok(())
-}
-
-fn check_trajectory(name: &str, t: &Trajectory) -> Result<(), SlidingWindowError> {
-    if t.stamps.len() != t.poses.len() {
-        return Err(SlidingWindowError::Input(format!(
-            "the {name} trajectory has {} stamps and {} poses",
-            t.stamps.len(),
-            t.poses.len()
-        )));
-    }
-    if t.poses.len() < 3 {
-        return Err(SlidingWindowError::Input(format!(
-            "the {name} trajectory has {} pose(s): at least 3 are needed",
-            t.poses.len()
-        )));
-    }
-    for (k, s) in t.stamps.iter().enumerate() {
-        if !s.is_finite() || (k > 0 && *s <= t.stamps[k - 1]) {
-            return Err(SlidingWindowError::Input(format!(
-                "the {name} trajectory's stamp {k} ({s}) is not finite or not after the previous one"
-            )));
-        }
     }
     Ok(())
 }
@@ -412,8 +389,8 @@ pub fn sliding_window_calibration(
     options: &SlidingWindowOptions,
 ) -> Result<Vec<WindowUpdate>, SlidingWindowError> {
     check_options(options)?;
-    check_trajectory("LiDAR", lidar)?;
-    check_trajectory("camera", camera)?;
+    check_trajectory("LiDAR", lidar).map_err(SlidingWindowError::Input)?;
+    check_trajectory("camera", camera).map_err(SlidingWindowError::Input)?;
     if segments.len() != camera.poses.len() {
         return Err(SlidingWindowError::Input(format!(
             "{} segment ids for {} camera poses: expected one per pose",
