@@ -7,6 +7,7 @@
 //! * [`trajectory`]: TUM, KITTI, EuRoC and CSV trajectory files.
 //! * [`pointcloud`]: PCD and PLY point clouds.
 //! * [`bag`]: MCAP (and ROS 2 sqlite) recordings with ROS 2 CDR messages.
+//! * [`simulation`]: the rig simulator (scenes, motion, LiDAR, IMU, camera, visual odometry).
 //! * [`sensor`]: the [`Sensor`] plugin trait; [`plugins`]: LiDAR, camera, IMU, pose source;
 //!   [`source`]: where a trajectory comes from; [`problem`]: the [`CalibrationProblem`] they fill.
 //!
@@ -20,6 +21,7 @@ pub mod plugins;
 pub mod pointcloud;
 pub mod problem;
 pub mod sensor;
+pub mod simulation;
 pub mod source;
 pub mod trajectory;
 
