@@ -37,7 +37,6 @@ use crate::config::OutputFormat;
 use nalgebra::{Matrix4, Matrix6, Rotation3, Vector3};
 use rigcal_engine::SE3;
 use serde::{Deserialize, Serialize};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// A rigid transform in the three forms users ask for.
@@ -362,40 +361,12 @@ fn shell_quote(s: &str) -> String {
 /// Writes `files` (name, content) into `folder` all-or-nothing; see the module documentation.
 /// Returns the written paths.
 pub fn write_files_atomically(folder: &Path, files: &[(String, Vec<u8>)]) -> Result<Vec<PathBuf>, OutputError> {
-    std::fs::create_dir_all(folder).map_err(|source| OutputError::Io { path: folder.to_path_buf(), source })?;
-    let mut temps: Vec<(PathBuf, PathBuf)> = Vec::new();
-    let cleanup = |temps: &[(PathBuf, PathBuf)]| {
-        for (tmp, _) in temps {
-            let _ = std::fs::remove_file(tmp);
-        }
-    };
+    let mut set = crate::output::StagedFiles::new(folder)
+        .map_err(|source| OutputError::Io { path: folder.to_path_buf(), source })?;
     for (name, content) in files {
-        let target = folder.join(name);
-        let tmp = folder.join(format!(".{name}.tmp-{}", std::process::id()));
-        let result = (|| {
-            let mut f = std::fs::File::create(&tmp)?;
-            f.write_all(content)?;
-            f.sync_all()
-        })();
-        temps.push((tmp.clone(), target));
-        if let Err(source) = result {
-            cleanup(&temps);
-            return Err(OutputError::Io { path: tmp, source });
-        }
+        set.write(name, content).map_err(|source| OutputError::Io { path: folder.join(name), source })?;
     }
-    let mut written: Vec<PathBuf> = Vec::new();
-    for (i, (tmp, target)) in temps.iter().enumerate() {
-        if let Err(source) = std::fs::rename(tmp, target) {
-            cleanup(&temps[i..]);
-            // Roll back: a set of result files from two different runs would be worse than none.
-            for done in &written {
-                let _ = std::fs::remove_file(done);
-            }
-            return Err(OutputError::Io { path: target.clone(), source });
-        }
-        written.push(target.clone());
-    }
-    Ok(written)
+    set.commit().map_err(|(path, source)| OutputError::Io { path, source })
 }
 
 /// Renders `formats` of `output` and writes them into `folder` atomically.

@@ -115,6 +115,9 @@ pub fn run_config_command(config: &std::path::Path, out: Option<PathBuf>) -> any
         run.write(&loaded, &folder).with_context(|| format!("writing the results to {}", folder.display()))?;
     for p in &run.pairs {
         print!("{}", rigcal::calibrate::config_run::summary(&p.reference, &p.target, &p.result));
+        if let Some(t) = &p.truth {
+            print!("{}", t.summary());
+        }
     }
     for w in &written {
         println!("wrote {}", w.display());

@@ -12,6 +12,7 @@ pub mod evaluation;
 pub mod fuzzing;
 pub mod inspect;
 pub mod output;
+pub mod simulate;
 pub mod solve;
 
 pub use rigcal_engine as engine;

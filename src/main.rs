@@ -9,6 +9,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 mod handeye;
+mod simulate_command;
 
 #[derive(Parser)]
 #[command(name = "rigcal", version, about = "Calibrate LiDAR / camera / IMU rigs on one factor-graph engine")]
@@ -110,6 +111,23 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Simulate a rig recording with ground truth: a garage or corridor scene, handheld or
+    /// ground-robot motion, a Livox-like or spinning LiDAR, an IMU, camera images and the
+    /// camera's visual odometry (see configs/simulate_*.toml). Writes recording.mcap, the
+    /// trajectories (TUM) and truth.json into DIR, all-or-nothing.
+    Simulate {
+        /// The simulation config.
+        config: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Override the config's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Override the config's duration (seconds).
+        #[arg(long)]
+        duration: Option<f64>,
+    },
     /// Show what a recording or data file holds: a bag's topics, types, counts, rates and time
     /// range (like `ros2 bag info`), a point cloud's fields and size, or a trajectory's poses,
     /// rate and extent.
@@ -151,6 +169,9 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Calibrate { config, out } => handeye::run_config_command(&config, out),
+        Command::Simulate { config, out, seed, duration } => {
+            simulate_command::run_simulate_command(&config, &out, seed, duration)
+        }
         Command::Handeye {
             lidar,
             camera,

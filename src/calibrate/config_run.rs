@@ -12,6 +12,7 @@
 use super::pipeline::{
     calibrate_trajectories, Mode, PipelineError, PipelineResult, PipelineSettings, Stage, TimeOffsetMode,
 };
+use super::truth_check::{compare_with_truth, load_truth, TruthComparison};
 use crate::calibration_output::{write_files_atomically, CalibrationOutput, OutputError};
 use crate::config::{Algorithm, KernelKind, LoadedConfig, SolveMode};
 use rigcal_engine::{RobustKernel, SolverKind};
@@ -29,6 +30,8 @@ pub struct PairResult {
     pub target: String,
     /// The estimate.
     pub result: PipelineResult,
+    /// Its error against the pair's `truth` file, when the config names one.
+    pub truth: Option<TruthComparison>,
 }
 
 /// A whole config's calibration.
@@ -199,8 +202,16 @@ pub fn run_config(loaded: &LoadedConfig, progress: &mut dyn FnMut(&str, Stage)) 
                 target: pair.target.clone(),
                 error: Box::new(source),
             })?;
+        let truth = match &pair.truth {
+            Some(file) => {
+                let path = loaded.resolve(file);
+                let t = load_truth(&path).map_err(|e| pair_err(format!("truth: {e}")))?;
+                Some(compare_with_truth(&result, &t, &path).map_err(|e| pair_err(format!("truth: {e}")))?)
+            }
+            None => None,
+        };
         extrinsics.push(result.to_output(&pair.reference, &pair.target));
-        pairs.push(PairResult { reference: pair.reference.clone(), target: pair.target.clone(), result });
+        pairs.push(PairResult { reference: pair.reference.clone(), target: pair.target.clone(), result, truth });
     }
     let output = CalibrationOutput::new(extrinsics)?;
     Ok(ConfigRun { pairs, output })
@@ -219,6 +230,9 @@ impl ConfigRun {
         for p in &self.pairs {
             s.push('\n');
             s.push_str(&summary(&p.reference, &p.target, &p.result));
+            if let Some(t) = &p.truth {
+                s.push_str(&t.summary());
+            }
         }
         s
     }

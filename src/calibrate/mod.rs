@@ -13,6 +13,7 @@
 //! * [`sliding_window`]: the extrinsic estimated online over a moving window, old camera poses
 //!   marginalized into a prior.
 //! * [`config_run`]: every pair of a TOML config through the pipeline; result files and report.
+//! * [`truth_check`]: the estimate against a simulated recording's `truth.json`.
 //! * [`input_checks`]: the checks of input trajectories shared by the entry points.
 
 pub mod association;
@@ -23,3 +24,4 @@ pub mod refine;
 pub mod sliding_window;
 pub mod time_offset;
 pub mod trajectory_fusion;
+pub mod truth_check;

@@ -369,6 +369,10 @@ pub struct PairSettings {
     /// Time offset settings.
     #[serde(default)]
     pub time_offset: TimeOffsetSettings,
+    /// The `truth.json` of a simulated recording (`rigcal simulate`), relative to the config:
+    /// the report then gives the estimate's error against it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub truth: Option<PathBuf>,
 }
 
 /// A whole calibration; see the module documentation.
@@ -409,9 +413,13 @@ pub struct LoadedConfig {
 impl LoadedConfig {
     /// The output folder, resolved against the config's folder.
     pub fn output_folder(&self) -> PathBuf {
-        let f = &self.config.output.folder;
+        self.resolve(&self.config.output.folder)
+    }
+
+    /// A path of the config resolved against the config's folder.
+    pub fn resolve(&self, f: &Path) -> PathBuf {
         if f.is_absolute() {
-            f.clone()
+            f.to_path_buf()
         } else {
             self.base_dir.join(f)
         }

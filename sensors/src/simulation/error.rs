@@ -31,4 +31,17 @@ impl SimulationError {
     pub fn config(field: impl Into<String>, expected: impl Into<String>, got: impl std::fmt::Display) -> Self {
         SimulationError::Config { field: field.into(), expected: expected.into(), got: got.to_string() }
     }
+
+    /// The error with its field's first path segment replaced by `table` (a model validated on
+    /// its own names its settings `vo.rate_hz`; in a simulation config they are under
+    /// `visual_odometry` or `lidar_odometry`).
+    pub fn under(self, table: &str) -> Self {
+        match self {
+            SimulationError::Config { field, expected, got } => {
+                let rest = field.split_once('.').map(|(_, r)| r).unwrap_or(&field);
+                SimulationError::Config { field: format!("{table}.{rest}"), expected, got }
+            }
+            other => other,
+        }
+    }
 }

@@ -12,13 +12,15 @@
 //! * [`motion`]: smooth handheld walking and planar ground-robot motion.
 //! * [`imu`]: 200 Hz IMU with white noise and bias random walk.
 //! * [`visual_odometry`]: the camera's VO trajectory with drift, scale, losses and relocalization.
-//! * [`error`]: [`SimulationError`].
+//! * [`error`]: the simulator's error type, [`SimulationError`].
 
 pub mod camera;
 pub mod error;
 pub mod imu;
 pub mod lidar;
 pub mod motion;
+pub mod recording;
+pub mod rig;
 pub mod scene;
 pub mod visual_odometry;
 

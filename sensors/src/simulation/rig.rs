@@ -1,0 +1,279 @@
+//! The simulation config (one TOML file) and the ground truth a simulated recording ships with.
+//!
+//! A [`SimulationConfig`] names the scene, the rig's motion, each sensor's model and the rig's
+//! extrinsics; [`SimulationConfig::build`] checks every setting and builds the models into a
+//! [`Rig`]. The truth ([`SimulationTruth`], written as `truth.json`) uses the conventions of
+//! `DESIGN.md`: `T_lidar_camera` maps camera points into the LiDAR frame, `T_imu_lidar` LiDAR
+//! points into the IMU (rig) frame, `t_lidar = t_camera + time_offset_s`, and the camera scale
+//! is camera units per metre, one per visual-odometry map segment.
+//!
+//! The LiDAR trajectory a LiDAR-inertial odometry would produce is modelled, until rigcal's own
+//! LIO front end runs on the simulated scans, by the same error model as the visual odometry
+//! ([`super::visual_odometry`]) with a metric scale: drift along the distance travelled plus
+//! small per-pose jitter (`[lidar_odometry]`).
+
+use super::camera::{CameraConfig, CameraRenderer};
+use super::imu::ImuConfig;
+use super::lidar::{LidarConfig, LidarModel};
+use super::motion::{Motion, MotionConfig};
+use super::scene::{Scene, SceneConfig};
+use super::visual_odometry::VoConfig;
+use super::SimulationError;
+use nalgebra::Vector3;
+use rigcal_engine::{SE3, SO3};
+use serde::{Deserialize, Serialize};
+
+/// A rigid transform in a config or truth file: unit quaternion `[x, y, z, w]` and metres.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseConfig {
+    /// Rotation, unit quaternion `[x, y, z, w]`.
+    pub q_xyzw: [f64; 4],
+    /// Translation in metres.
+    pub t_xyz_m: [f64; 3],
+}
+
+impl PoseConfig {
+    /// The pose; `field` names the setting in errors.
+    pub fn to_se3(&self, field: &str) -> Result<SE3, SimulationError> {
+        let [x, y, z, w] = self.q_xyzw;
+        let n = (x * x + y * y + z * z + w * w).sqrt();
+        if !n.is_finite() || (n - 1.0).abs() > 1e-3 {
+            return Err(SimulationError::config(format!("{field}.q_xyzw"), "a unit quaternion [x, y, z, w]", n));
+        }
+        if self.t_xyz_m.iter().any(|v| !v.is_finite()) {
+            return Err(SimulationError::config(
+                format!("{field}.t_xyz_m"),
+                "finite metres",
+                format!("{:?}", self.t_xyz_m),
+            ));
+        }
+        let r = SO3::from_quaternion_coeffs(w, x, y, z)
+            .ok_or_else(|| SimulationError::config(format!("{field}.q_xyzw"), "a rotation", n))?;
+        Ok(SE3::new(r, Vector3::from(self.t_xyz_m)))
+    }
+
+    /// The config form of `pose` (`w ≥ 0`).
+    pub fn from_se3(pose: &SE3) -> Self {
+        let q = pose.rotation.quaternion();
+        let s = if q.w < 0.0 { -1.0 } else { 1.0 };
+        Self {
+            q_xyzw: [s * q.i, s * q.j, s * q.k, s * q.w],
+            t_xyz_m: [pose.translation.x, pose.translation.y, pose.translation.z],
+        }
+    }
+}
+
+/// The rig's extrinsics.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExtrinsicsConfig {
+    /// `T_imu_lidar`: LiDAR points into the IMU (rig) frame.
+    #[serde(rename = "T_imu_lidar")]
+    pub imu_lidar: PoseConfig,
+    /// `T_lidar_camera`: camera (optical frame) points into the LiDAR frame.
+    #[serde(rename = "T_lidar_camera")]
+    pub lidar_camera: PoseConfig,
+}
+
+impl Default for ExtrinsicsConfig {
+    /// A handheld rig: a Livox-like LiDAR 8 cm in front of the IMU, the camera looking forward
+    /// 12 cm above and 6 cm to the left of the LiDAR, turned by a few degrees (a rig as mounted,
+    /// not an ideal one).
+    fn default() -> Self {
+        let forward = SO3::from_quaternion_coeffs(0.5, -0.5, 0.5, -0.5).expect("unit quaternion");
+        let mount = SO3::exp(&Vector3::new(0.02, -0.035, 0.05));
+        Self {
+            imu_lidar: PoseConfig { q_xyzw: [0.0, 0.0, 0.0, 1.0], t_xyz_m: [0.08, 0.0, 0.03] },
+            lidar_camera: PoseConfig::from_se3(&SE3::new(mount.compose(&forward), Vector3::new(0.04, 0.06, 0.12))),
+        }
+    }
+}
+
+/// What goes into the recording and how.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecordConfig {
+    /// Write every n-th LiDAR frame as PointCloud2 (0: no point clouds; the LiDAR odometry
+    /// trajectory is written either way).
+    pub point_clouds_every: u32,
+    /// Image encoding: `jpeg` (sensor_msgs/CompressedImage), `raw` (sensor_msgs/Image mono8)
+    /// or `none`.
+    pub images: ImageRecording,
+    /// JPEG quality, 1–100.
+    pub jpeg_quality: u8,
+    /// Wall-clock stamp of the recording's start, seconds since the Unix epoch.
+    pub clock_start_s: f64,
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        Self { point_clouds_every: 1, images: ImageRecording::Jpeg, jpeg_quality: 85, clock_start_s: 1.7e9 }
+    }
+}
+
+/// How images are recorded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ImageRecording {
+    /// `sensor_msgs/msg/CompressedImage`, JPEG.
+    Jpeg,
+    /// `sensor_msgs/msg/Image`, mono8.
+    Raw,
+    /// No images.
+    None,
+}
+
+/// A whole simulation: scene, motion, sensors, extrinsics, recording.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationConfig {
+    /// What the recording is, for the reader of `truth.json`.
+    #[serde(default)]
+    pub description: Option<String>,
+    /// Seed of every random draw; the same config and seed give the same recording.
+    pub seed: u64,
+    /// Length of the recording, seconds.
+    pub duration_s: f64,
+    /// The scene.
+    pub scene: SceneConfig,
+    /// The rig's motion.
+    pub motion: MotionConfig,
+    /// The LiDAR.
+    pub lidar: LidarConfig,
+    /// The IMU.
+    #[serde(default)]
+    pub imu: ImuConfig,
+    /// The camera's images.
+    #[serde(default)]
+    pub camera: CameraConfig,
+    /// The camera's visual odometry (scale, drift, losses, time offset).
+    pub visual_odometry: VoConfig,
+    /// Error model of the LiDAR trajectory (a LiDAR-inertial odometry's output).
+    pub lidar_odometry: VoConfig,
+    /// Extrinsics.
+    #[serde(default)]
+    pub extrinsics: ExtrinsicsConfig,
+    /// Recording options.
+    #[serde(default)]
+    pub record: RecordConfig,
+}
+
+/// The models a [`SimulationConfig`] describes, checked and built.
+pub struct Rig {
+    /// The config it was built from.
+    pub config: SimulationConfig,
+    /// The scene.
+    pub scene: Scene,
+    /// The rig motion (`T_world_imu`).
+    pub motion: Motion,
+    /// The LiDAR model.
+    pub lidar: LidarModel,
+    /// The camera renderer.
+    pub camera: CameraRenderer,
+    /// `T_imu_lidar`.
+    pub imu_lidar: SE3,
+    /// `T_lidar_camera`.
+    pub lidar_camera: SE3,
+}
+
+impl SimulationConfig {
+    /// Checks the settings and builds the models.
+    pub fn build(&self) -> Result<Rig, SimulationError> {
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 3600.0) {
+            return Err(SimulationError::config("duration_s", "seconds in (0, 3600]", self.duration_s));
+        }
+        if !(1..=100).contains(&self.record.jpeg_quality) {
+            return Err(SimulationError::config("record.jpeg_quality", "1 to 100", self.record.jpeg_quality));
+        }
+        if !(self.record.clock_start_s.is_finite() && self.record.clock_start_s >= 0.0) {
+            return Err(SimulationError::config("record.clock_start_s", "seconds ≥ 0", self.record.clock_start_s));
+        }
+        let imu_lidar = self.extrinsics.imu_lidar.to_se3("extrinsics.T_imu_lidar")?;
+        let lidar_camera = self.extrinsics.lidar_camera.to_se3("extrinsics.T_lidar_camera")?;
+        self.imu.validate()?;
+        self.visual_odometry.validate().map_err(|e| e.under("visual_odometry"))?;
+        self.lidar_odometry.validate().map_err(|e| e.under("lidar_odometry"))?;
+        let scene = Scene::build(&self.scene, self.seed)?;
+        let path = scene.walk_path();
+        let motion = Motion::new(&self.motion, &path, self.duration_s, self.seed ^ 0x6d6f_7469_6f6e)?;
+        let lidar = LidarModel::new(&self.lidar)?;
+        let camera = CameraRenderer::new(&self.camera)?;
+        Ok(Rig { config: self.clone(), scene, motion, lidar, camera, imu_lidar, lidar_camera })
+    }
+}
+
+impl Rig {
+    /// True `T_world_lidar` at LiDAR-clock time `t`.
+    pub fn lidar_pose(&self, t: f64) -> SE3 {
+        self.motion.pose(t).compose(&self.imu_lidar)
+    }
+
+    /// True `T_world_camera` at LiDAR-clock time `t`.
+    pub fn camera_pose(&self, t: f64) -> SE3 {
+        self.lidar_pose(t).compose(&self.lidar_camera)
+    }
+}
+
+/// One visual-odometry map segment of the truth.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScaleSegment {
+    /// Start, camera clock (recording stamps), seconds.
+    pub start_s: f64,
+    /// End, camera clock, seconds.
+    pub end_s: f64,
+    /// Camera units per metre (1 for a metric camera trajectory).
+    pub scale: f64,
+    /// Which VO map (0 first; a relocalization starts a new one).
+    pub map_index: usize,
+}
+
+/// The ground truth of a simulated recording (`truth.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SimulationTruth {
+    /// What made the file.
+    pub generator: String,
+    /// The simulation's description.
+    pub description: Option<String>,
+    /// The seed.
+    pub seed: u64,
+    /// `T_lidar_camera`.
+    #[serde(rename = "T_lidar_camera")]
+    pub lidar_camera: PoseConfig,
+    /// `T_imu_lidar`.
+    #[serde(rename = "T_imu_lidar")]
+    pub imu_lidar: PoseConfig,
+    /// `t_lidar = t_camera + time_offset_s`.
+    pub time_offset_s: f64,
+    /// Whether the camera trajectory is metric (scale 1).
+    pub camera_metric: bool,
+    /// The camera scale per VO map segment.
+    pub camera_scale: Vec<ScaleSegment>,
+    /// Recording start (LiDAR clock), seconds.
+    pub start_s: f64,
+    /// Recording end (LiDAR clock), seconds.
+    pub end_s: f64,
+    /// Gyroscope bias at the start, rad/s.
+    pub gyro_bias_start: [f64; 3],
+    /// Accelerometer bias at the start, m/s².
+    pub accel_bias_start: [f64; 3],
+    /// Distance the rig travelled, metres.
+    pub distance_m: f64,
+    /// Topics of the recording and what they carry.
+    pub topics: Vec<TopicTruth>,
+    /// Files next to `truth.json` and what they hold.
+    pub files: Vec<TopicTruth>,
+}
+
+/// A topic (or file) of a recording and what it carries.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TopicTruth {
+    /// The topic name (or file name).
+    pub name: String,
+    /// Message type (or file format).
+    pub kind: String,
+    /// Number of messages (or poses).
+    pub count: usize,
+    /// What it is.
+    pub what: String,
+}
