@@ -16,6 +16,11 @@ fn every_example_config_parses_and_loads_its_data() {
         if path.extension().and_then(|e| e.to_str()) != Some("toml") {
             continue;
         }
+        if path.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("simulate_")) {
+            // A simulation config (`rigcal simulate`): it must parse and build its rig.
+            rigcal::simulate::load_simulation_config(&path).unwrap_or_else(|e| panic!("{e}"));
+            continue;
+        }
         let loaded = load_config(&path).unwrap_or_else(|e| panic!("{e}"));
         assert!(!loaded.config.sensors.is_empty());
         for sensor in &loaded.config.sensors {

@@ -92,7 +92,10 @@ fn a_simulated_recording_reads_back_with_the_same_content() {
     let infos = bag.read_camera_info(topics::CAMERA_INFO, None).unwrap();
     assert_eq!(infos.len(), images.len());
     assert_eq!((infos[0].width, infos[0].height, infos[0].k[0]), (640, 480, 460.0));
-    assert!((images[0].stamp() - (clock + 1.0 - cfg.visual_odometry.time_offset_s)).abs() < 1e-6);
+    // The first image is at the VO's first LiDAR-clock time max(δ, 0), stamped on the camera clock.
+    let delta = cfg.visual_odometry.time_offset_s;
+    assert!((images[0].stamp() - (clock + delta.max(0.0) - delta)).abs() < 1e-6);
+    assert!((images[1].stamp() - images[0].stamp() - 1.0).abs() < 1e-6);
 }
 
 #[test]
