@@ -24,7 +24,6 @@ use super::imu::{simulate_imu, ImuSimulation};
 use super::rig::{ImageRecording, PoseConfig, Rig, ScaleSegment, SimulationTruth, TopicTruth};
 use super::visual_odometry::{simulate_vo, VoSimulation};
 use super::SimulationError;
-use crate::bag::camera_info::{CameraInfo, RegionOfInterest};
 use crate::bag::header::Header;
 use crate::bag::image::{CompressedImage, Image};
 use crate::bag::imu::Imu;
@@ -36,7 +35,6 @@ use crate::pointcloud::{Channel, PointCloud};
 use crate::trajectory::Trajectory;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rigcal_factors::Distortion;
 use std::io::{Seek, Write};
 use std::path::Path;
 
@@ -113,30 +111,6 @@ enum Event {
 
 fn writer_error(path: &Path, e: impl std::fmt::Display) -> SimulationError {
     SimulationError::Output { path: path.to_path_buf(), message: e.to_string() }
-}
-
-/// The ROS `CameraInfo` of the rig's camera.
-pub fn camera_info(rig: &Rig, stamp_s: f64) -> CameraInfo {
-    let m = rig.camera.model();
-    let (model, d) = match *m.distortion() {
-        Distortion::None => ("plumb_bob", vec![0.0; 5]),
-        Distortion::RadialTangential { k1, k2, p1, p2, k3 } => ("plumb_bob", vec![k1, k2, p1, p2, k3]),
-        Distortion::Equidistant { k1, k2, k3, k4 } => ("equidistant", vec![k1, k2, k3, k4]),
-    };
-    let (fx, fy, cx, cy) = (m.fx(), m.fy(), m.cx(), m.cy());
-    CameraInfo {
-        header: Header::new(stamp_s, "camera"),
-        height: rig.config.camera.height,
-        width: rig.config.camera.width,
-        distortion_model: model.to_string(),
-        d,
-        k: [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
-        r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-        p: [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
-        binning_x: 0,
-        binning_y: 0,
-        roi: RegionOfInterest::default(),
-    }
 }
 
 fn ns(stamp_s: f64) -> u64 {
@@ -297,7 +271,7 @@ pub fn simulate_recording<W: Write + Seek>(
                     }
                     ImageRecording::None => {}
                 }
-                bag.write(topics::CAMERA_INFO, log_ns, &camera_info(rig, stamp)).map_err(err)?;
+                bag.write(topics::CAMERA_INFO, log_ns, &rig.camera.camera_info(stamp, "camera")).map_err(err)?;
                 counts[2] += 1;
             }
             Event::VoPose(i) => {
