@@ -117,8 +117,8 @@ fn main() {
             Err(e) => eprintln!("{name}: {e}"),
         }
     }
-    println!("| case | mode | rot. error (°) | trans. error (mm) | scale error (%) | δ error (ms) | 3σ rot / trans (°, mm) | weak flagged | inliers | time (s) |");
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("| case | mode | rot. error (°) | trans. error (mm) | scale error (%) | δ error (ms) | δ σ (ms) | 3σ rot / trans (°, mm) | weak flagged | inliers | time (s) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for case in &cases {
         for mode in [Mode::TwoStage, Mode::Joint, Mode::SlidingWindow] {
             let settings = PipelineSettings {
@@ -156,13 +156,14 @@ fn main() {
                     let flag = if weak.is_empty() { "no".to_string() } else { weak.join(", ") };
                     let flag_ok = if r.weak.is_empty() != case.expect_weak { "" } else { " (UNEXPECTED)" };
                     println!(
-                        "| {} | {} | {:.4} | {:.2} | {} | {:.2} | {:.3} / {:.1} | {}{} | {}/{} | {:.2} |",
+                        "| {} | {} | {:.4} | {:.2} | {} | {:.2} | {} | {:.3} / {:.1} | {}{} | {}/{} | {:.2} |",
                         case.name,
                         mode,
                         e.rotation_deg,
                         1000.0 * e.translation_m,
                         scale,
                         1000.0 * (r.time_offset - case.offset),
+                        r.time_offset_std.map(|s| format!("{:.2}", 1000.0 * s)).unwrap_or("–".into()),
                         sr.iter().cloned().fold(0.0, f64::max),
                         1000.0 * st.iter().cloned().fold(0.0, f64::max),
                         flag,
@@ -172,7 +173,7 @@ fn main() {
                         secs
                     );
                 }
-                Err(e) => println!("| {} | {} | error: {e} | | | | | | | {:.2} |", case.name, mode, secs),
+                Err(e) => println!("| {} | {} | error: {e} | | | | | | | | {:.2} |", case.name, mode, secs),
             }
         }
     }

@@ -1,97 +1,41 @@
-//! The hand-eye pipeline pieces end to end on realistic synthetic trajectories: time offset by
-//! cross-correlation, association, RANSAC closed form with scale, nonlinear refinement with
-//! covariance; planar motion reported weak (and held), handheld 6-DoF motion not.
+//! The hand-eye pipeline pieces end to end on the synthetic recordings of
+//! `rigcal::evaluation::synthetic`: time offset by cross-correlation, association at the camera
+//! stamps, RANSAC closed form with scale, nonlinear refinement with covariance; planar motion
+//! reported weak (and held), handheld 6-DoF motion not.
 
-use nalgebra::{Matrix6, Vector3, Vector6};
-use rand::{rngs::StdRng, Rng, SeedableRng};
+use nalgebra::{Matrix6, Vector6};
 use rigcal::calibrate::association::{associate, motion_pairs, AssociationSettings};
-use rigcal::calibrate::refine::{refine, PairStamps, RefineInput, RefineSettings};
+use rigcal::calibrate::refine::{refine, PairStamps, RefineInput, RefineSettings, Refined};
 use rigcal::calibrate::time_offset::{estimate_time_offset, TimeOffsetSearch};
-use rigcal_engine::{SE3, SO3};
+use rigcal::evaluation::synthetic::Scenario;
 use rigcal_factors::hand_eye_closed_form::{solve_hand_eye_ransac, RansacOptions};
 use rigcal_factors::PoseSnippet;
-use rigcal_sensors::Trajectory;
 
-fn x_true() -> SE3 {
-    SE3::new(SO3::exp(&Vector3::new(-1.2, 0.1, -1.5)), Vector3::new(0.08, -0.12, 0.05))
-}
-
-/// Handheld walking: 1.2 m/s around a 20 m loop with sway, roll/pitch ±12°, yaw following the
-/// path plus head turns. `planar`: a ground robot (yaw only, z constant).
-fn body_pose(t: f64, planar: bool) -> SE3 {
-    let w = 1.2 / 10.0; // loop radius 10 m
-    let p = Vector3::new(10.0 * (w * t).cos(), 10.0 * (w * t).sin(), if planar { 0.0 } else { 0.05 * (1.8 * t).sin() });
-    let yaw = w * t + std::f64::consts::FRAC_PI_2 + 0.4 * (0.37 * t).sin();
-    let r = if planar {
-        SO3::exp(&Vector3::new(0.0, 0.0, yaw))
-    } else {
-        SO3::exp(&Vector3::new(0.0, 0.0, yaw)).compose(&SO3::exp(&Vector3::new(
-            0.21 * (0.9 * t).sin(),
-            0.18 * (1.3 * t + 1.0).sin(),
-            0.0,
-        )))
-    };
-    SE3::new(r, p)
-}
-
-fn gauss(rng: &mut StdRng) -> f64 {
-    let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
-    let u2: f64 = rng.random_range(0.0..1.0);
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-}
-
-fn noisy(rng: &mut StdRng, p: SE3, r: f64, t: f64) -> SE3 {
-    p.compose(&SE3::exp(&Vector6::new(
-        gauss(rng) * r,
-        gauss(rng) * r,
-        gauss(rng) * r,
-        gauss(rng) * t,
-        gauss(rng) * t,
-        gauss(rng) * t,
-    )))
-}
-
-struct Case {
-    lidar: Trajectory,
-    camera: Trajectory,
-}
-
-/// LiDAR `T_w_l(t)` at 10 Hz; camera at 30 Hz on its clock, `T_c0_c(τ) = D_s(T_w_c(τ + δ))` in a
-/// camera world `c0 = (T_w_l(0) X)`, scale `s`.
-/// `noise` scales the pose noise (0: noise-free; 1: 0.5 mrad / 2 mm LiDAR, 1 mrad / 3 mm camera).
-fn make_case(seed: u64, planar: bool, delta: f64, scale: f64, duration: f64, noise: f64) -> Case {
-    let mut rng = StdRng::seed_from_u64(seed);
-    let n_l = (duration * 10.0) as usize;
-    let lidar = Trajectory {
-        stamps: (0..n_l).map(|k| k as f64 * 0.1).collect(),
-        poses: (0..n_l)
-            .map(|k| noisy(&mut rng, body_pose(k as f64 * 0.1, planar), 0.0005 * noise, 0.002 * noise))
-            .collect(),
-        ..Trajectory::default()
-    };
-    let c0 = body_pose(0.0, planar).compose(&x_true());
-    let n_c = ((duration - 1.0) * 30.0) as usize;
-    let mut stamps = Vec::new();
-    let mut poses = Vec::new();
-    for k in 0..n_c {
-        let tau = 0.5 + k as f64 / 30.0;
-        let m = c0.inverse().compose(&body_pose(tau + delta, planar)).compose(&x_true());
-        let m = noisy(&mut rng, m, 0.001 * noise, 0.003 * noise);
-        stamps.push(tau);
-        poses.push(SE3::new(m.rotation, m.translation * scale));
+/// A 90 s recording of `Scenario::handheld(seed)` with `δ`, scale and the noise scaled by
+/// `noise` (0: noise-free; 1: 0.5 mrad / 2 mm LiDAR, 1 mrad / 3 mm camera).
+fn scenario(seed: u64, planar: bool, delta: f64, scale: f64, noise: f64) -> Scenario {
+    let base = Scenario::handheld(seed);
+    Scenario {
+        planar,
+        time_offset_s: delta,
+        scale,
+        lidar_noise: (base.lidar_noise.0 * noise, base.lidar_noise.1 * noise),
+        camera_noise: (base.camera_noise.0 * noise, base.camera_noise.1 * noise),
+        ..base
     }
-    Case { lidar, camera: Trajectory { stamps, poses, ..Trajectory::default() } }
 }
 
-fn run(case: &Case, metric: bool) -> rigcal::calibrate::refine::Refined {
+/// Time offset → association → RANSAC → refinement, with the simulator's noise as the settings.
+fn run(s: &Scenario, metric: bool) -> Refined {
+    let (lidar, camera) = s.generate();
     let t = estimate_time_offset(
-        (&case.lidar.stamps, &case.lidar.poses),
-        (&case.camera.stamps, &case.camera.poses),
+        (&lidar.stamps, &lidar.poses),
+        (&camera.stamps, &camera.poses),
         &TimeOffsetSearch { range_s: 0.15, ..TimeOffsetSearch::default() },
     )
     .unwrap();
     let settings = AssociationSettings::default();
-    let a = associate(&case.lidar, &case.camera, t.offset_s, &settings).unwrap();
+    let a = associate(&lidar, &camera, t.offset_s, &settings).unwrap();
     let (pairs, index) = motion_pairs(&a, &settings);
     let mut ransac = RansacOptions::default();
     ransac.closed_form.estimate_scale = !metric;
@@ -99,15 +43,19 @@ fn run(case: &Case, metric: bool) -> rigcal::calibrate::refine::Refined {
     let stamps: Vec<PairStamps> = index
         .iter()
         .zip(&pairs)
-        .map(|((i, j), p)| PairStamps { t_a: a.stamps[*i], t_b: a.stamps[*j], segment: p.segment })
+        .map(|((i, j), p)| PairStamps { tau_a: a.target_stamps[*i], tau_b: a.target_stamps[*j], segment: p.segment })
         .collect();
-    let lidar = PoseSnippet::new(case.lidar.stamps.clone(), case.lidar.poses.clone()).unwrap();
-    let camera = PoseSnippet::new(case.camera.stamps.clone(), case.camera.poses.clone()).unwrap();
+    let lidar =
+        PoseSnippet::new(lidar.stamps.clone(), lidar.poses.clone()).unwrap().with_interpolation(settings.interpolation);
+    let camera = PoseSnippet::new(camera.stamps.clone(), camera.poses.clone()).unwrap();
     let cov = |r: f64, t: f64| Matrix6::from_diagonal(&Vector6::new(r * r, r * r, r * r, t * t, t * t, t * t));
+    // Noise-free recordings get the realistic noise settings (any positive ones would do).
+    let (ln, cn) = if s.lidar_noise.0 > 0.0 { (s.lidar_noise, s.camera_noise) } else { ((5e-4, 2e-3), (1e-3, 3e-3)) };
     let rs = RefineSettings {
         estimate_scale: !metric,
-        lidar_pose_covariance: cov(0.0005, 0.002),
-        camera_pose_covariance: cov(0.001, 0.003 * if metric { 1.0 } else { cf.solution.scales[0] }),
+        observability_information_share: 1.0 / settings.pairs_per_interval as f64,
+        lidar_pose_covariance: cov(ln.0, ln.1),
+        camera_pose_covariance: cov(cn.0, cn.1 * if metric { 1.0 } else { cf.solution.scales[0] }),
         ..RefineSettings::default()
     };
     let input = RefineInput {
@@ -126,8 +74,9 @@ fn run(case: &Case, metric: bool) -> rigcal::calibrate::refine::Refined {
 #[test]
 fn handheld_recording_recovers_extrinsic_scale_and_offset() {
     // Noise-free: exact.
-    let r = run(&make_case(11, false, 0.037, 2.3, 90.0, 0.0), false);
-    let e = x_true().between(&r.extrinsic);
+    let s = scenario(11, false, 0.037, 2.3, 0.0);
+    let r = run(&s, false);
+    let e = s.extrinsic.between(&r.extrinsic);
     assert!(e.rotation.log().norm().to_degrees() < 1e-4 && e.translation.norm() < 1e-5, "{e:?}");
     assert!(
         (r.scales[0] / 2.3 - 1.0).abs() < 1e-5 && (r.time_offset - 0.037).abs() < 1e-5,
@@ -137,17 +86,19 @@ fn handheld_recording_recovers_extrinsic_scale_and_offset() {
     );
     assert!(r.weak.is_empty());
     // Realistic noise.
-    let case = make_case(11, false, 0.037, 2.3, 90.0, 1.0);
-    let r = run(&case, false);
-    let e = x_true().between(&r.extrinsic);
+    let s = scenario(11, false, 0.037, 2.3, 1.0);
+    let r = run(&s, false);
+    let e = s.extrinsic.between(&r.extrinsic);
     let rot = e.rotation.log().norm().to_degrees();
     let trans = e.translation.norm();
     assert!(rot < 0.05, "rotation error {rot}°");
     assert!(trans < 0.005, "translation error {trans} m");
     assert!((r.scales[0] / 2.3 - 1.0).abs() < 0.005, "scale {:?}", r.scales);
-    // Known weakness (goal 2 ms): with per-pose VO jitter the offset comes out ~5 ms low, well
-    // outside its reported σ (~0.8 ms); see the issue notes.
-    assert!((r.time_offset - 0.037).abs() < 0.01, "offset {}", r.time_offset);
+    // The offset within 2 ms, and within 3σ of its reported σ.
+    let delta_error = r.time_offset - 0.037;
+    let sigma = r.time_offset_std.expect("δ is estimated");
+    assert!(delta_error.abs() < 0.002, "offset {} (error {delta_error} s)", r.time_offset);
+    assert!(delta_error.abs() < 3.0 * sigma, "offset error {delta_error} s beyond 3σ = {} s", 3.0 * sigma);
     assert!(r.weak.is_empty(), "handheld motion is fully observable: {:?}", r.weak);
     assert!(r.inliers.iter().filter(|&&b| b).count() as f64 > 0.95 * r.inliers.len() as f64);
 }
@@ -156,18 +107,18 @@ fn handheld_recording_recovers_extrinsic_scale_and_offset() {
 fn planar_motion_flags_the_height_and_holds_it() {
     // Noise-free (with VO noise the circular drive also confounds the offset with the forward
     // translation; see the issue notes).
-    let case = make_case(12, true, 0.0, 1.0, 90.0, 0.0);
-    let r = run(&case, true);
+    let s = scenario(12, true, 0.0, 1.0, 0.0);
+    let r = run(&s, true);
     assert!(!r.weak.is_empty(), "planar motion must be flagged");
     let t_weak: Vec<_> = r.weak.iter().filter(|w| !w.rotation).collect();
     assert_eq!(t_weak.len(), 1, "{:?}", r.weak);
     assert!(t_weak[0].axis_lidar[2].abs() > 0.99, "weak axis along the vertical: {:?}", t_weak[0]);
     // Rotation still determined (from the translations).
-    let e = x_true().between(&r.extrinsic);
+    let e = s.extrinsic.between(&r.extrinsic);
     assert!(e.rotation.log().norm().to_degrees() < 1e-3, "{}", e.rotation.log().norm().to_degrees());
     // The horizontal translation is right; the height is held (closed-form value) with the
     // hold's small σ, not made up from noise.
-    let dt = r.extrinsic.translation - x_true().translation;
+    let dt = r.extrinsic.translation - s.extrinsic.translation;
     assert!(dt.xy().norm() < 1e-4, "{dt:?}");
     // Held at the closed form's hold value (0), which is not the truth (0.05): held, not guessed.
     assert!(r.extrinsic.translation.z.abs() < 1e-6, "{dt:?}");

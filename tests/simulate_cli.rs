@@ -124,10 +124,10 @@ fn calibrating_the_demo_recovers_the_truth() {
     let loaded = rigcal::config::load_config(&root().join("configs/demo.toml")).unwrap();
     let run = run_config(&loaded, &mut |_, _| {}).unwrap();
     let truth = run.pairs[0].truth.as_ref().expect("the demo config names its truth");
-    // Measured: 0.10°, 6.3 mm, −0.24 ms, +0.18 % (BENCHMARKS.md); the bounds leave room for
+    // Measured: 0.061°, 6.0 mm, −0.46 ms, +0.25 % (BENCHMARKS.md); the bounds leave room for
     // platform rounding, not for a regression of the method.
-    assert!(truth.extrinsic.rotation_deg < 0.15, "{truth:?}");
-    assert!(truth.extrinsic.translation_m < 0.010, "{truth:?}");
+    assert!(truth.extrinsic.rotation_deg < 0.09, "{truth:?}");
+    assert!(truth.extrinsic.translation_m < 0.008, "{truth:?}");
     assert!(truth.time_offset_error_s.abs() < 0.002, "{truth:?}");
     assert_eq!(truth.scale_errors.len(), 1);
     assert!(truth.scale_errors[0].1.abs() < 0.005, "{truth:?}");

@@ -13,6 +13,20 @@
 //!   time offset) it is interpolated on SE(3) from a stored camera-pose snippet at the camera
 //!   times `τ_a = t_a − δ`, `τ_b = t_b − δ` (the convention `t_lidar = t_camera + δ`), see
 //!   [`crate::pose_interpolation`].
+//! * Or the other way round ([`HandEyeFactor::with_lidar_time_offset`]): the camera motion is
+//!   given between two camera stamps `τ_a < τ_b` (camera poses where they were measured), and the
+//!   LiDAR motion `A(δ) = L(τ_a + δ)⁻¹ L(τ_b + δ)` is interpolated from a stored LiDAR-pose
+//!   snippet `L` (geodesic or cubic, [`crate::pose_interpolation::Interpolation`]).
+//!
+//! Why the second form: a time offset that moves queries of an interpolated trajectory moves
+//! them relative to its samples, and the noise of an interpolated pose depends on where it falls
+//! between two samples (geodesic: variance `((1 − α)² + α²) σ²`, half as large at mid-interval as
+//! at a sample). With fixed weights the cost then prefers offsets that put the queries between
+//! samples: the least-squares `δ` is biased towards half a sample period away from where the
+//! noisy trajectory's samples are (errors in variables). Interpolating the trajectory with the
+//! smaller, slower-varying noise (the LiDAR odometry) and keeping the noisier one (visual
+//! odometry) at its own stamps removes most of it; a cubic interpolation keeps the LiDAR's
+//! interpolation error (which also depends on `α`) small at 10 Hz.
 //!
 //! With the metric camera motion `B̃ = D_s(B) = (R_B, t_B / s)` the rigid rig gives
 //! `A X = X B̃`.
@@ -35,13 +49,17 @@
 //! ∂r/∂X  = Jr⁻¹ (I − Ad(M⁻¹))                     X ← X Exp(d): E ← B̃⁻¹ Exp(−d) M Exp(d)
 //! ∂r/∂s  = Jr⁻¹ Ad(E⁻¹) [0; R_Bᵀ t_B / s²]         B̃(s + ds) = B̃ Exp([0; −R_Bᵀ t_B / s²] ds)
 //! ∂r/∂δ  = −Jr⁻¹ Ad(E⁻¹) S (Ad(B⁻¹) w_a − w_b)     T_c(τ − dδ) = T_c(τ) Exp(−w dδ)
+//! ∂r/∂δ  = Jr⁻¹ Ad(X⁻¹) (u_b − Ad(A⁻¹) u_a)        (LiDAR interpolated) L(t + dδ) = L(t) Exp(u dδ)
 //! ∂r/∂n_A = Jr⁻¹ Ad(X⁻¹)                          A ← A Exp(n_A)
 //! ∂r/∂n_B = −Jr⁻¹ Ad(E⁻¹) S                       B ← B Exp(n_B)
 //! ```
 //!
 //! with `w_a`, `w_b` the right-tangent velocities of the camera snippet at `τ_a`, `τ_b`: a
 //! time offset `δ + dδ` moves the camera times by `−dδ`, so `B ← Exp(w_a dδ) B Exp(−w_b dδ) =
-//! B Exp((Ad(B⁻¹) w_a − w_b) dδ)`.
+//! B Exp((Ad(B⁻¹) w_a − w_b) dδ)`. With the LiDAR interpolated, `u_a`, `u_b` are the LiDAR
+//! snippet's velocities at `τ_a + δ`, `τ_b + δ`, which move by `+dδ`: `A ← Exp(−u_a dδ) A
+//! Exp(u_b dδ) = A Exp((u_b − Ad(A⁻¹) u_a) dδ)`, a right perturbation of `A` that enters as
+//! `∂r/∂n_A`.
 //!
 //! # Noise
 //!
@@ -72,11 +90,11 @@
 //!
 //! `[X, s?, δ?]`: `X` (SE3), then the scale (1-D [`rigcal_engine::VectorVariable`]) if present,
 //! then the time offset (1-D, seconds) if present. Constructors: [`HandEyeFactor::new`] (`[X]`),
-//! [`HandEyeFactor::with_scale`] (`[X, s]`), [`HandEyeFactor::with_time_offset`]
-//! (`[X, δ]` or `[X, s, δ]`).
+//! [`HandEyeFactor::with_scale`] (`[X, s]`), [`HandEyeFactor::with_time_offset`] and
+//! [`HandEyeFactor::with_lidar_time_offset`] (`[X, δ]` or `[X, s, δ]`).
 //!
-//! At evaluation, a scale `≤ 0` or a time offset that moves `τ_a` or `τ_b` outside the snippet
-//! gives [`FactorError::Undefined`] (the solver rejects that trial step).
+//! At evaluation, a scale `≤ 0` or a time offset that moves a query outside its snippet gives
+//! [`FactorError::Undefined`] (the solver rejects that trial step).
 
 use crate::pose_interpolation::{
     check_covariance6, check_finite, check_pose, check_positive, noise_from_covariance6, symmetrize6, unscale_tangent,
@@ -130,14 +148,26 @@ impl HandEyeReference {
     }
 }
 
-/// Where the camera motion comes from.
+/// Where the motions come from (serialized as the field `camera`).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 enum CameraMotion {
-    /// Given directly (no time offset).
+    /// Both given directly (no time offset).
     Given { motion: SE3 },
-    /// Interpolated from camera poses at `t_a − δ`, `t_b − δ`.
+    /// The camera motion interpolated from camera poses at `t_a − δ`, `t_b − δ`.
     Interpolated { poses: PoseSnippet, lidar_stamps: [f64; 2] },
+    /// The camera motion given between camera stamps `τ_a`, `τ_b`; the LiDAR motion
+    /// interpolated from LiDAR poses at `τ_a + δ`, `τ_b + δ`.
+    LidarInterpolated { motion: SE3, lidar_poses: PoseSnippet, camera_stamps: [f64; 2] },
+}
+
+/// How `A` or `B` moves per unit `δ` (right tangent).
+#[derive(Clone, Copy)]
+enum DeltaRate {
+    /// `B ← B Exp(η dδ)`.
+    Camera(Vector6<f64>),
+    /// `A ← A Exp(η dδ)`.
+    Lidar(Vector6<f64>),
 }
 
 /// `Log((X B̃)⁻¹ A X)`; see the module documentation.
@@ -163,8 +193,9 @@ struct Linearization {
     b: SE3,
     s: f64,
     jr_inv: Matrix6<f64>,
-    /// `Ad(B⁻¹) w_a − w_b` (time-offset variant only).
-    eta_delta: Option<Vector6<f64>>,
+    /// The rate of `B` (`Ad(B⁻¹) w_a − w_b`) or of `A` (`u_b − Ad(A⁻¹) u_a`) per unit `δ`
+    /// (time-offset variants only).
+    eta_delta: Option<DeltaRate>,
 }
 
 impl HandEyeFactor {
@@ -243,6 +274,48 @@ impl HandEyeFactor {
         )
     }
 
+    /// Keys `[X, s, δ]` (or `[X, δ]` without a scale key): the camera motion `camera` (camera
+    /// units, with its covariance) between the camera stamps `τ_a < τ_b`, and the LiDAR motion
+    /// interpolated from `lidar_poses` (LiDAR clock, metres) at `τ_a + δ`, `τ_b + δ`, with
+    /// covariance `lidar_covariance` (that of the interpolated motion). The snippet must cover
+    /// both LiDAR times at the reference `δ` and should extend by the largest expected change
+    /// of `δ` on either side (a step that leaves it is rejected).
+    #[allow(clippy::too_many_arguments)]
+    pub fn with_lidar_time_offset(
+        extrinsic: Key,
+        scale: Option<Key>,
+        time_offset: Key,
+        lidar_poses: PoseSnippet,
+        camera_stamps: [f64; 2],
+        lidar_covariance: Matrix6<f64>,
+        camera: MeasuredMotion,
+        reference: HandEyeReference,
+    ) -> Result<Self, CalibrationInputError> {
+        let [ta, tb] = camera_stamps;
+        check_finite("camera stamp τ_a", ta)?;
+        check_finite("camera stamp τ_b", tb)?;
+        if tb <= ta {
+            return Err(CalibrationInputError::BadSnippet(format!(
+                "camera stamps must satisfy τ_a < τ_b, got τ_a = {ta} s, τ_b = {tb} s"
+            )));
+        }
+        check_pose("camera motion", &camera.motion)?;
+        reference.check()?;
+        let timing = CameraMotion::LidarInterpolated { motion: camera.motion, lidar_poses, camera_stamps };
+        let (a, _, _) = Self::motions(&SE3::identity(), &timing, reference.time_offset)?;
+        let mut keys = vec![extrinsic];
+        keys.extend(scale);
+        keys.push(time_offset);
+        Self::build(
+            keys,
+            scale.is_some(),
+            MeasuredMotion::new(a, lidar_covariance),
+            timing,
+            camera.covariance,
+            reference,
+        )
+    }
+
     fn build(
         keys: Vec<Key>,
         has_scale: bool,
@@ -281,7 +354,7 @@ impl HandEyeFactor {
         &self.reference
     }
 
-    /// The measured LiDAR motion `A`.
+    /// The measured LiDAR motion `A` (interpolated: at the time offset of construction).
     pub fn lidar_motion(&self) -> &SE3 {
         &self.lidar_motion
     }
@@ -293,12 +366,12 @@ impl HandEyeFactor {
 
     /// `true` if the factor has a time-offset variable.
     pub fn has_time_offset(&self) -> bool {
-        matches!(self.camera, CameraMotion::Interpolated { .. })
+        !matches!(self.camera, CameraMotion::Given { .. })
     }
 
     /// The camera motion `B` (camera units) at time offset `δ` (ignored for a given motion).
     pub fn camera_motion(&self, time_offset: f64) -> Result<SE3, CalibrationInputError> {
-        self.camera_motion_and_rate(time_offset).map(|(b, _)| b)
+        Self::motions(&self.lidar_motion, &self.camera, time_offset).map(|(_, b, _)| b)
     }
 
     /// The residual covariance `Σ_r` of the current noise model.
@@ -341,25 +414,35 @@ impl HandEyeFactor {
         self.repropagate_noise(&HandEyeReference::new(x, scale, time_offset))
     }
 
-    /// `B` and the rate `Ad(B⁻¹) w_a − w_b` of `B` per unit `δ` (right tangent).
-    fn camera_motion_and_rate(&self, delta: f64) -> Result<(SE3, Option<Vector6<f64>>), CalibrationInputError> {
-        match &self.camera {
-            CameraMotion::Given { motion } => Ok((*motion, None)),
+    /// `A`, `B` and their rate per unit `δ` (right tangent); `lidar` is the given LiDAR motion.
+    fn motions(
+        lidar: &SE3,
+        timing: &CameraMotion,
+        delta: f64,
+    ) -> Result<(SE3, SE3, Option<DeltaRate>), CalibrationInputError> {
+        let at = |poses: &PoseSnippet, t: f64, what: String| {
+            poses.interpolate(t).map_err(|_| CalibrationInputError::NotCovered {
+                what,
+                time: t,
+                start: poses.start(),
+                end: poses.end(),
+            })
+        };
+        match timing {
+            CameraMotion::Given { motion } => Ok((*lidar, *motion, None)),
             CameraMotion::Interpolated { poses, lidar_stamps: [ta, tb] } => {
-                let (ca, wa) = poses.interpolate(ta - delta).map_err(|_| CalibrationInputError::NotCovered {
-                    what: format!("camera time t_a - δ (t_a = {ta} s, δ = {delta} s)"),
-                    time: ta - delta,
-                    start: poses.start(),
-                    end: poses.end(),
-                })?;
-                let (cb, wb) = poses.interpolate(tb - delta).map_err(|_| CalibrationInputError::NotCovered {
-                    what: format!("camera time t_b - δ (t_b = {tb} s, δ = {delta} s)"),
-                    time: tb - delta,
-                    start: poses.start(),
-                    end: poses.end(),
-                })?;
+                let (ca, wa) = at(poses, ta - delta, format!("camera time t_a - δ (t_a = {ta} s, δ = {delta} s)"))?;
+                let (cb, wb) = at(poses, tb - delta, format!("camera time t_b - δ (t_b = {tb} s, δ = {delta} s)"))?;
                 let b = ca.between(&cb);
-                Ok((b, Some(b.inverse().adjoint() * wa - wb)))
+                Ok((*lidar, b, Some(DeltaRate::Camera(b.inverse().adjoint() * wa - wb))))
+            }
+            CameraMotion::LidarInterpolated { motion, lidar_poses, camera_stamps: [ta, tb] } => {
+                let (la, ua) =
+                    at(lidar_poses, ta + delta, format!("LiDAR time τ_a + δ (τ_a = {ta} s, δ = {delta} s)"))?;
+                let (lb, ub) =
+                    at(lidar_poses, tb + delta, format!("LiDAR time τ_b + δ (τ_b = {tb} s, δ = {delta} s)"))?;
+                let a = la.between(&lb);
+                Ok((a, *motion, Some(DeltaRate::Lidar(ub - a.inverse().adjoint() * ua))))
             }
         }
     }
@@ -367,9 +450,9 @@ impl HandEyeFactor {
     fn linearize(&self, x: &SE3, s: f64, delta: f64) -> Result<Linearization, CalibrationInputError> {
         check_positive("camera scale", s)?;
         check_finite("time offset", delta)?;
-        let (b, eta_delta) = self.camera_motion_and_rate(delta)?;
+        let (a, b, eta_delta) = Self::motions(&self.lidar_motion, &self.camera, delta)?;
         let bt = SE3::new(b.rotation, b.translation / s);
-        let m = x.inverse().compose(&self.lidar_motion).compose(x);
+        let m = x.inverse().compose(&a).compose(x);
         let e = bt.between(&m);
         let r = e.log();
         Ok(Linearization { r, e, m, b, s, jr_inv: SE3::right_jacobian_inv(&r), eta_delta })
@@ -430,9 +513,16 @@ impl Factor for HandEyeFactor {
                 jac.fixed_view_mut::<6, 1>(0, col).copy_from(&(jr_ad_einv * eta));
                 col += 1;
             }
-            if let Some(eta_delta) = lin.eta_delta {
-                let jd = -(jr_ad_einv * unscale_tangent(s) * eta_delta);
-                jac.fixed_view_mut::<6, 1>(0, col).copy_from(&jd);
+            match lin.eta_delta {
+                Some(DeltaRate::Camera(eta)) => {
+                    let jd = -(jr_ad_einv * unscale_tangent(s) * eta);
+                    jac.fixed_view_mut::<6, 1>(0, col).copy_from(&jd);
+                }
+                Some(DeltaRate::Lidar(eta)) => {
+                    let jd = lin.jr_inv * x.inverse().adjoint() * eta;
+                    jac.fixed_view_mut::<6, 1>(0, col).copy_from(&jd);
+                }
+                None => {}
             }
         }
         Ok(())
@@ -442,6 +532,7 @@ impl Factor for HandEyeFactor {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::pose_interpolation::Interpolation;
     use rand::{rngs::StdRng, Rng, SeedableRng};
     use rigcal_engine::numeric::check_jacobians;
 
@@ -522,9 +613,46 @@ mod tests {
             let f = HandEyeFactor::with_time_offset(kx, None, kd, lidar, [ta, tb], snippet, cov(&mut rng), reference)
                 .unwrap();
             check_jacobians(&f, &[&x, &dv], 1e-6, 1e-5).unwrap();
+            // LiDAR-interpolated variant (geodesic and cubic LiDAR snippets); the camera stamps
+            // are the query's LiDAR times minus δ. The cubic is C¹, so its queries may sit on
+            // samples.
+            let interpolation = [Interpolation::Geodesic, Interpolation::CubicHermite][trial % 2];
+            let lidar_snippet = camera_snippet(&mut rng, 12, step).with_interpolation(interpolation);
+            let ta = rng.random_range(lidar_snippet.stamps()[1]..lidar_snippet.stamps()[4]) - delta;
+            let tb = rng.random_range(lidar_snippet.stamps()[6]..lidar_snippet.stamps()[10]) - delta;
+            if interpolation == Interpolation::Geodesic
+                && (!avoid_knots(&lidar_snippet, ta + delta) || !avoid_knots(&lidar_snippet, tb + delta))
+            {
+                continue;
+            }
+            let camera = MeasuredMotion::new(b, cov(&mut rng));
+            let f = HandEyeFactor::with_lidar_time_offset(
+                kx,
+                Some(ks),
+                kd,
+                lidar_snippet.clone(),
+                [ta, tb],
+                cov(&mut rng),
+                camera.clone(),
+                reference,
+            )
+            .unwrap();
+            check_jacobians(&f, &[&x, &sv, &dv], 1e-6, 1e-5).unwrap();
+            let f = HandEyeFactor::with_lidar_time_offset(
+                kx,
+                None,
+                kd,
+                lidar_snippet,
+                [ta, tb],
+                cov(&mut rng),
+                camera,
+                reference,
+            )
+            .unwrap();
+            check_jacobians(&f, &[&x, &dv], 1e-6, 1e-5).unwrap();
             checked += 1;
         }
-        assert!(checked > 180, "only {checked} time-offset trials checked");
+        assert!(checked > 170, "only {checked} time-offset trials checked");
     }
 
     /// A snippet of a camera that moves as `D_s(T_wl(t + δ) X)` for a random LiDAR path.
@@ -569,6 +697,26 @@ mod tests {
         .unwrap();
         f.evaluate(&[&x, &sv, &dv], &mut r, None).unwrap();
         assert!(r.iter().all(|v| v.abs() < 1e-9), "{r:?}");
+        // The LiDAR interpolated instead, at the camera stamps + δ (LiDAR samples there).
+        let lidar_stamps: Vec<f64> = (0..20).map(|k| k as f64 * 0.1 + delta).collect();
+        let lidar_at = |t: f64| SE3::exp(&Vector6::new(0.3 * t.sin(), 0.2 * t, -0.4 * t.cos(), t, 0.5 * t * t, 0.1));
+        let lidar_poses = lidar_stamps.iter().map(|&t| lidar_at(t)).collect();
+        let lidar =
+            PoseSnippet::new(lidar_stamps, lidar_poses).unwrap().with_interpolation(Interpolation::CubicHermite);
+        let f = HandEyeFactor::with_lidar_time_offset(
+            Key(0),
+            Some(Key(1)),
+            Key(2),
+            lidar,
+            [stamps[0] - delta, stamps[1] - delta],
+            c,
+            MeasuredMotion::new(b, c),
+            reference,
+        )
+        .unwrap();
+        f.evaluate(&[&x, &sv, &dv], &mut r, None).unwrap();
+        assert!(r.iter().all(|v| v.abs() < 1e-9), "{r:?}");
+        assert!(f.lidar_motion().between(&a).log().norm() < 1e-12);
         // Metric camera, no scale variable.
         let b1 = x.inverse().compose(&a).compose(&x);
         let f = HandEyeFactor::new(
@@ -647,23 +795,38 @@ mod tests {
                 Key(2),
                 MeasuredMotion::new(a.compose(&random_pose(&mut rng, 0.01, 0.01)), c),
                 stamps,
-                snippet,
+                snippet.clone(),
                 c,
                 HandEyeReference::new(x, s * 1.1, delta),
             )
             .unwrap()
             .with_robust(RobustKernel::Huber(2.0)),
         );
-        let json = serde_json::to_string(&f).unwrap();
-        let back: Box<dyn Factor> = serde_json::from_str(&json).unwrap();
-        let (sv, dv) = (VectorVariable::scalar(s * 0.9), VectorVariable::scalar(delta + 0.01));
-        let (mut r1, mut r2) = ([0.0; 6], [0.0; 6]);
-        f.evaluate(&[&x, &sv, &dv], &mut r1, None).unwrap();
-        back.evaluate(&[&x, &sv, &dv], &mut r2, None).unwrap();
-        assert_eq!(r1, r2);
-        assert_eq!(f.noise_model(), back.noise_model());
-        assert_eq!(back.robust_kernel(), Some(&RobustKernel::Huber(2.0)));
-        assert_eq!(back.keys(), &[Key(0), Key(1), Key(2)]);
+        let g: Box<dyn Factor> = Box::new(
+            HandEyeFactor::with_lidar_time_offset(
+                Key(0),
+                Some(Key(1)),
+                Key(2),
+                snippet.clone().with_interpolation(Interpolation::CubicHermite),
+                [stamps[0] - 2.0 * delta, stamps[1] - 2.0 * delta],
+                c,
+                MeasuredMotion::new(a, c),
+                HandEyeReference::new(x, s * 1.1, delta),
+            )
+            .unwrap(),
+        );
+        for f in [f, g] {
+            let json = serde_json::to_string(&f).unwrap();
+            let back: Box<dyn Factor> = serde_json::from_str(&json).unwrap();
+            let (sv, dv) = (VectorVariable::scalar(s * 0.9), VectorVariable::scalar(delta + 0.01));
+            let (mut r1, mut r2) = ([0.0; 6], [0.0; 6]);
+            f.evaluate(&[&x, &sv, &dv], &mut r1, None).unwrap();
+            back.evaluate(&[&x, &sv, &dv], &mut r2, None).unwrap();
+            assert_eq!(r1, r2);
+            assert_eq!(f.noise_model(), back.noise_model());
+            assert_eq!(back.robust_kernel(), f.robust_kernel());
+            assert_eq!(back.keys(), &[Key(0), Key(1), Key(2)]);
+        }
     }
 
     #[test]
@@ -688,6 +851,22 @@ mod tests {
         let e = HandEyeFactor::with_time_offset(Key(0), None, Key(2), good.clone(), stamps, snippet.clone(), c, far)
             .unwrap_err();
         assert!(matches!(e, CalibrationInputError::NotCovered { .. }), "{e}");
+        let e =
+            HandEyeFactor::with_lidar_time_offset(Key(0), None, Key(2), snippet.clone(), stamps, c, good.clone(), far)
+                .unwrap_err();
+        assert!(matches!(e, CalibrationInputError::NotCovered { .. }), "{e}");
+        let e = HandEyeFactor::with_lidar_time_offset(
+            Key(0),
+            None,
+            Key(2),
+            snippet.clone(),
+            [stamps[1], stamps[0]],
+            c,
+            good.clone(),
+            reference,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("τ_a < τ_b"), "{e}");
         let e = HandEyeFactor::with_time_offset(
             Key(0),
             None,

@@ -27,6 +27,38 @@
 //! [`SE3::interpolate`]: the two agree to second order in the motion of one interval, and the
 //! geodesic has the exact, simple derivative above, which the time-offset Jacobians use. The
 //! interpolation error of a smooth trajectory is `O(Δt² · acceleration)` per query.
+//!
+//! # Cubic Hermite interpolation ([`Interpolation::CubicHermite`])
+//!
+//! At 10 Hz the geodesic's error on a handheld sway is not negligible (≈ `Δt²/8 · ω̇`: 0.4 mrad
+//! for 0.3 rad/s², as much as a LiDAR odometry's per-pose noise), and it changes with the query's
+//! place in the interval, i.e. with a time offset. The cubic variant is C¹ and passes through the
+//! samples. Each sample gets a right-tangent velocity `v_k` from the parabola through its
+//! neighbours in its own tangent space (`ξ₋ = Log(T_k⁻¹ T_{k−1})`, `ξ₊ = Log(T_k⁻¹ T_{k+1})`,
+//! `h₋ = t_k − t_{k−1}`, `h₊ = t_{k+1} − t_k`):
+//!
+//! ```text
+//! v_k = (h₋² ξ₊ − h₊² ξ₋) / (h₋ h₊ (h₋ + h₊))          (exact for quadratic local motion)
+//! ```
+//!
+//! (one-sided parabola through `k, k±1, k±2` at the first and last sample). Inside
+//! `[t_k, t_{k+1}]`, with `h = t_{k+1} − t_k`, `u = (τ − t_k) / h`, `ξ₁ = Log(T_k⁻¹ T_{k+1})`:
+//!
+//! ```text
+//! m₀ = v_k,   m₁ = Jr(ξ₁)⁻¹ v_{k+1}                     (v_{k+1} as a rate of the local coordinate)
+//! p(u) = h (H₁₀(u) m₀ + H₁₁(u) m₁) + H₀₁(u) ξ₁
+//! H₁₀ = u³ − 2u² + u,  H₀₁ = −2u³ + 3u²,  H₁₁ = u³ − u²
+//! T(τ) = T_k · Exp(p(u))
+//! w(τ) = Jr(p) · dp/dτ,   dp/dτ = H₁₀'(u) m₀ + H₁₁'(u) m₁ + H₀₁'(u) ξ₁ / h
+//! ```
+//!
+//! (`T(τ + dτ) = T(τ) Exp(w dτ)` because `Exp(p + dp) = Exp(p) Exp(Jr(p) dp)`). At `u = 1`,
+//! `p = ξ₁` and `w = Jr(ξ₁) m₁ = v_{k+1}`, the velocity the next interval starts with: pose and
+//! velocity are continuous across samples (no kink of a cost in a time offset). With two samples
+//! it is the geodesic. It reproduces quadratic local motion exactly; its error is
+//! `O(Δt³ · jerk)`. Noise on the samples enters with weights `(−1/16, 9/16, 9/16, −1/16)` at
+//! mid-interval (uniform stamps), so the interpolated pose's noise changes much less between a
+//! sample and mid-interval than with the geodesic (variance ratio 0.64 instead of 0.5).
 
 use nalgebra::{DMatrix, Matrix6, Vector6};
 use rigcal_engine::{NoiseModel, Variable, SE3};
@@ -141,12 +173,25 @@ pub(crate) fn unscale_tangent(s: f64) -> Matrix6<f64> {
     m
 }
 
+/// How a [`PoseSnippet`] interpolates between its samples (module documentation).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Interpolation {
+    /// The SE(3) geodesic between neighbouring samples (piecewise constant velocity).
+    #[default]
+    Geodesic,
+    /// C¹ cubic Hermite in the tangent space of the interval's first sample, with velocities
+    /// from the neighbouring samples.
+    CubicHermite,
+}
+
 /// Poses at strictly increasing stamps, interpolated on SE(3); see the module documentation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "PoseSnippetData", into = "PoseSnippetData")]
 pub struct PoseSnippet {
     stamps: Vec<f64>,
     poses: Vec<SE3>,
+    interpolation: Interpolation,
 }
 
 /// The serialized form of a [`PoseSnippet`] (validated on deserialization).
@@ -154,19 +199,34 @@ pub struct PoseSnippet {
 struct PoseSnippetData {
     stamps: Vec<f64>,
     poses: Vec<SE3>,
+    #[serde(default, skip_serializing_if = "is_geodesic")]
+    interpolation: Interpolation,
+}
+
+fn is_geodesic(i: &Interpolation) -> bool {
+    *i == Interpolation::Geodesic
 }
 
 impl TryFrom<PoseSnippetData> for PoseSnippet {
     type Error = CalibrationInputError;
     fn try_from(d: PoseSnippetData) -> Result<Self, Self::Error> {
-        PoseSnippet::new(d.stamps, d.poses)
+        PoseSnippet::new(d.stamps, d.poses).map(|s| s.with_interpolation(d.interpolation))
     }
 }
 
 impl From<PoseSnippet> for PoseSnippetData {
     fn from(s: PoseSnippet) -> Self {
-        PoseSnippetData { stamps: s.stamps, poses: s.poses }
+        PoseSnippetData { stamps: s.stamps, poses: s.poses, interpolation: s.interpolation }
     }
+}
+
+/// The cubic Hermite basis `(H₁₀, H₀₁, H₁₁)` at `u` and its derivative in `u`.
+fn hermite(u: f64) -> ([f64; 3], [f64; 3]) {
+    let (u2, u3) = (u * u, u * u * u);
+    (
+        [u3 - 2.0 * u2 + u, -2.0 * u3 + 3.0 * u2, u3 - u2],
+        [3.0 * u2 - 4.0 * u + 1.0, -6.0 * u2 + 6.0 * u, 3.0 * u2 - 2.0 * u],
+    )
 }
 
 impl PoseSnippet {
@@ -207,7 +267,18 @@ impl PoseSnippet {
                 return Err(CalibrationInputError::BadSnippet(format!("pose {i} is not finite")));
             }
         }
-        Ok(Self { stamps, poses })
+        Ok(Self { stamps, poses, interpolation: Interpolation::Geodesic })
+    }
+
+    /// The same samples interpolated by `interpolation`.
+    pub fn with_interpolation(mut self, interpolation: Interpolation) -> Self {
+        self.interpolation = interpolation;
+        self
+    }
+
+    /// How the snippet interpolates.
+    pub fn interpolation(&self) -> Interpolation {
+        self.interpolation
     }
 
     /// The stamps (seconds).
@@ -273,8 +344,34 @@ impl PoseSnippet {
         };
         let xi = self.poses[k].between(&self.poses[k + 1]).log();
         let dt = self.stamps[k + 1] - self.stamps[k];
-        let pose = self.poses[k].compose(&SE3::exp(&(xi * alpha)));
-        Ok((pose, xi / dt))
+        if self.interpolation == Interpolation::Geodesic || self.stamps.len() < 3 {
+            let pose = self.poses[k].compose(&SE3::exp(&(xi * alpha)));
+            return Ok((pose, xi / dt));
+        }
+        let m0 = self.knot_velocity(k, Some(&xi));
+        let m1 = SE3::right_jacobian_inv(&xi) * self.knot_velocity(k + 1, None);
+        let ([h10, h01, h11], [d10, d01, d11]) = hermite(alpha);
+        let p = (m0 * h10 + m1 * h11) * dt + xi * h01;
+        let dp = m0 * d10 + m1 * d11 + xi * (d01 / dt);
+        Ok((self.poses[k].compose(&SE3::exp(&p)), SE3::right_jacobian(&p) * dp))
+    }
+
+    /// The right-tangent velocity at sample `k` of the cubic variant (module documentation);
+    /// `forward` is `Log(T_k⁻¹ T_{k+1})` if already known. Needs at least three samples.
+    fn knot_velocity(&self, k: usize, forward: Option<&Vector6<f64>>) -> Vector6<f64> {
+        let n = self.stamps.len();
+        let log_to = |j: usize| self.poses[k].between(&self.poses[j]).log();
+        if k == 0 || k + 1 == n {
+            // One-sided parabola through (0, 0), (d₁, ξ₁), (d₂, ξ₂), d signed time from t_k.
+            let (j1, j2) = if k == 0 { (1, 2) } else { (n - 2, n - 3) };
+            let (d1, d2) = (self.stamps[j1] - self.stamps[k], self.stamps[j2] - self.stamps[k]);
+            let (x1, x2) = (log_to(j1), log_to(j2));
+            return (x1 * (d2 * d2) - x2 * (d1 * d1)) / (d1 * d2 * (d2 - d1));
+        }
+        let (hm, hp) = (self.stamps[k] - self.stamps[k - 1], self.stamps[k + 1] - self.stamps[k]);
+        let xp = forward.copied().unwrap_or_else(|| log_to(k + 1));
+        let xm = log_to(k - 1);
+        (xp * (hm * hm) - xm * (hp * hp)) / (hm * hp * (hm + hp))
     }
 
     /// The interpolated pose `T(t)` (see [`PoseSnippet::interpolate`]).
@@ -284,6 +381,8 @@ impl PoseSnippet {
 
     /// The smallest sub-snippet that covers `[t0, t1]` (from the last sample at or before `t0`
     /// to the first at or after `t1`): what a factor stores to interpolate inside that window.
+    /// A cubic snippet keeps one more sample on each side (where there is one), so that inside
+    /// `[t0, t1]` the window interpolates exactly as the whole snippet does.
     pub fn window(&self, t0: f64, t1: f64) -> Result<PoseSnippet, CalibrationInputError> {
         check_finite("window start", t0)?;
         check_finite("window end", t1)?;
@@ -292,12 +391,20 @@ impl PoseSnippet {
         }
         self.check_covers("window start", t0)?;
         self.check_covers("window end", t1)?;
-        let first = self.stamps.partition_point(|&s| s <= t0).saturating_sub(1);
+        let mut first = self.stamps.partition_point(|&s| s <= t0).saturating_sub(1);
         let mut last = self.stamps.partition_point(|&s| s < t1).min(self.stamps.len() - 1);
         if last <= first {
             last = first + 1;
         }
-        Ok(PoseSnippet { stamps: self.stamps[first..=last].to_vec(), poses: self.poses[first..=last].to_vec() })
+        if self.interpolation == Interpolation::CubicHermite {
+            first = first.saturating_sub(1);
+            last = (last + 1).min(self.stamps.len() - 1);
+        }
+        Ok(PoseSnippet {
+            stamps: self.stamps[first..=last].to_vec(),
+            poses: self.poses[first..=last].to_vec(),
+            interpolation: self.interpolation,
+        })
     }
 }
 
@@ -378,6 +485,87 @@ mod tests {
         json["stamps"] = serde_json::json!([0.0, 2.0, 1.0]);
         let e = serde_json::from_value::<PoseSnippet>(json).unwrap_err();
         assert!(e.to_string().contains("strictly increasing"), "{e}");
+    }
+
+    #[test]
+    fn cubic_hits_the_samples_is_c1_and_its_derivative_matches_finite_differences() {
+        let mut rng = StdRng::seed_from_u64(12);
+        for trial in 0..200 {
+            let angle = [1e-7, 0.05, 0.5, 1.2][trial % 4];
+            let n = [2, 3, 4, 7][trial % 4];
+            let s = random_snippet(&mut rng, n, angle).with_interpolation(Interpolation::CubicHermite);
+            for (t, p) in s.stamps().iter().zip(s.poses()) {
+                assert!(p.between(&s.pose_at(*t).unwrap()).log().norm() < 1e-9);
+            }
+            // C¹: pose and velocity agree on both sides of every inner sample.
+            for k in 1..n - 1 {
+                let t = s.stamps()[k];
+                let eps = 1e-9;
+                let (pl, wl) = s.interpolate(t - eps).unwrap();
+                let (pr, wr) = s.interpolate(t + eps).unwrap();
+                assert!(pl.between(&pr).log().norm() < 1e-6);
+                assert!((wl - wr).amax() < 1e-5 * wl.amax().max(1.0), "trial {trial}, sample {k}: {wl:?} vs {wr:?}");
+            }
+            // Central differences anywhere (also across samples: the velocity is continuous).
+            let t = rng.random_range(s.start() + 1e-3..s.end() - 1e-3);
+            let h = 1e-6;
+            let (_, w) = s.interpolate(t).unwrap();
+            let num = s.pose_at(t - h).unwrap().between(&s.pose_at(t + h).unwrap()).log() / (2.0 * h);
+            let err = (w - num).amax() / num.amax().max(1.0);
+            assert!(err < 1e-5, "trial {trial}: analytic {w:?} vs numeric {num:?}");
+            // With two samples the cubic is the geodesic.
+            if n == 2 {
+                let g = s.clone().with_interpolation(Interpolation::Geodesic);
+                assert!(g.pose_at(t).unwrap().between(&s.pose_at(t).unwrap()).log().norm() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn cubic_is_much_closer_to_a_smooth_trajectory_than_the_geodesic() {
+        // Handheld-like sway sampled at 10 Hz.
+        let truth = |t: f64| {
+            SE3::new(
+                rigcal_engine::SO3::exp(&Vector3::new(0.21 * (0.9 * t).sin(), 0.18 * (1.3 * t + 1.0).sin(), 0.12 * t)),
+                Vector3::new(10.0 * (0.12 * t).cos(), 10.0 * (0.12 * t).sin(), 0.05 * (1.8 * t).sin()),
+            )
+        };
+        let stamps: Vec<f64> = (0..200).map(|k| k as f64 * 0.1).collect();
+        let poses = stamps.iter().map(|&t| truth(t)).collect();
+        let geodesic = PoseSnippet::new(stamps, poses).unwrap();
+        let cubic = geodesic.clone().with_interpolation(Interpolation::CubicHermite);
+        let (mut eg, mut ec) = (0.0f64, 0.0f64);
+        for i in 0..1990 {
+            let t = 0.1 + i as f64 * 0.0093;
+            if t > 19.8 {
+                break;
+            }
+            eg = eg.max(geodesic.pose_at(t).unwrap().between(&truth(t)).log().norm());
+            ec = ec.max(cubic.pose_at(t).unwrap().between(&truth(t)).log().norm());
+        }
+        assert!(eg > 1e-4, "the geodesic's error should be visible: {eg}");
+        assert!(ec < eg / 10.0, "cubic {ec} vs geodesic {eg}");
+    }
+
+    #[test]
+    fn cubic_window_interpolates_as_the_whole_snippet() {
+        let mut rng = StdRng::seed_from_u64(6);
+        let s = random_snippet(&mut rng, 40, 0.2).with_interpolation(Interpolation::CubicHermite);
+        for (i, j) in [(0, 3), (5, 9), (30, 39), (12, 12)] {
+            let (t0, t1) = (s.stamps()[i] + 1e-3, s.stamps()[j] - 1e-3);
+            let (t0, t1) = if t1 < t0 { (s.stamps()[i], s.stamps()[i]) } else { (t0, t1) };
+            let w = s.window(t0, t1).unwrap();
+            assert_eq!(w.interpolation(), Interpolation::CubicHermite);
+            for k in 0..=10 {
+                let t = t0 + (t1 - t0) * k as f64 / 10.0;
+                let (pw, vw) = w.interpolate(t).unwrap();
+                let (ps, vs) = s.interpolate(t).unwrap();
+                assert!(pw.between(&ps).log().norm() < 1e-12 && (vw - vs).amax() < 1e-9, "window {i}..{j}, t = {t}");
+            }
+        }
+        let json = serde_json::to_string(&s).unwrap();
+        assert!(json.contains("cubic_hermite"), "{json}");
+        assert_eq!(serde_json::from_str::<PoseSnippet>(&json).unwrap(), s);
     }
 
     #[test]

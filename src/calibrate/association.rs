@@ -4,20 +4,38 @@
 //! # Association
 //!
 //! The reference (LiDAR) runs on its clock `t`, the target (camera) on its clock `τ`, with
-//! `t = τ + δ` (DESIGN.md). The **denser** trajectory (smaller median period) is interpolated on
-//! the SE(3) geodesic ([`rigcal_factors::PoseSnippet`]) at the stamps of the sparser one — never
-//! nearest neighbour. A query falls back to nothing (and is counted) when it lies outside the
-//! denser trajectory, or inside an interval of it longer than `max_gap_s`: interpolating over a
-//! tracking loss would invent poses.
+//! `t = τ + δ` (DESIGN.md). The samples are the **camera stamps**: the camera poses are used
+//! where they were measured, and the LiDAR trajectory is interpolated on SE(3) at `τ_k + δ`
+//! ([`rigcal_factors::PoseSnippet`], by default the C¹ cubic Hermite of
+//! [`rigcal_factors::pose_interpolation`]) — never nearest neighbour. This holds whichever
+//! trajectory is denser: interpolating the visual odometry, whose per-pose noise is larger, would
+//! make the noise of a sample depend on where it falls between two camera poses, and so on the
+//! time offset, which biases the offset estimated later (see [`crate::calibrate::refine`]). The
+//! LiDAR odometry is metric, less noisy and smooth at its rate; the cubic keeps its
+//! interpolation error at 10 Hz well below its noise (the geodesic's is about as large).
 //!
-//! Gaps (intervals longer than `max_gap_s`) of both trajectories are reported; stamps that do
-//! not increase strictly are an error naming the pose.
+//! A sample is dropped (and counted) when its LiDAR time lies outside the LiDAR trajectory or
+//! inside a LiDAR interval longer than `max_gap_s`: interpolating over a tracking loss would
+//! invent poses.
+//!
+//! Gaps are reported: LiDAR intervals longer than `max_gap_s`, camera intervals longer than
+//! `max_gap_s` and than `camera_gap_periods` median camera periods (a keyframe trajectory's
+//! normal spacing is not a tracking loss). Stamps that do not increase strictly are an error
+//! naming the pose.
 //!
 //! # Motion pairs
 //!
 //! From the associated samples `k`, pairs `(k, k + m)` with `m` the smallest step whose time
 //! span reaches `pair_interval_s`: `A = T_ref(k)⁻¹ T_ref(k+m)`, `B = T_tgt(k)⁻¹ T_tgt(k+m)`.
-//! A pair never spans a gap or a VO segment break.
+//! A pair never spans a gap (of either trajectory) or a VO segment break. A new pair starts at
+//! the first sample `pair_interval_s / pairs_per_interval` after the previous pair's start:
+//! `pairs_per_interval` interleaved chains, in each of which a pair starts where the previous
+//! one ended. Pairs of different chains overlap in time but share hardly any camera pose (none
+//! with a 30 Hz camera), so their per-pose camera noise is independent (it is what limits the accuracy), and a cubic LiDAR
+//! query uses the samples within two LiDAR periods, so at 10 Hz chains a third of a second
+//! apart share hardly any LiDAR sample either. With a 30 Hz camera, one chain would use one
+//! camera pose in 30; three chains (the default) use one in 10. The observability test of the
+//! refinement discounts the chains (`RefineSettings::observability_information_share`).
 //!
 //! # VO segments
 //!
@@ -28,6 +46,7 @@
 
 use rigcal_engine::SE3;
 use rigcal_factors::hand_eye_closed_form::MotionPair;
+use rigcal_factors::pose_interpolation::Interpolation;
 use rigcal_factors::PoseSnippet;
 use rigcal_sensors::Trajectory;
 
@@ -38,13 +57,28 @@ pub struct AssociationSettings {
     pub max_gap_s: f64,
     /// Target time span of one motion pair, seconds.
     pub pair_interval_s: f64,
+    /// Pairs started per `pair_interval_s` (interleaved chains of pairs; 1: one chain, each
+    /// pair starting where the previous one ended).
+    pub pairs_per_interval: usize,
     /// A target step faster than this factor times the median step speed is a jump.
     pub jump_factor: f64,
+    /// A camera interval is a gap only if it is also longer than this many median camera
+    /// periods (keyframe trajectories).
+    pub camera_gap_periods: f64,
+    /// How the LiDAR trajectory is interpolated at the camera stamps.
+    pub interpolation: Interpolation,
 }
 
 impl Default for AssociationSettings {
     fn default() -> Self {
-        Self { max_gap_s: 0.5, pair_interval_s: 1.0, jump_factor: 20.0 }
+        Self {
+            max_gap_s: 0.5,
+            pair_interval_s: 1.0,
+            pairs_per_interval: 3,
+            jump_factor: 20.0,
+            camera_gap_periods: 10.0,
+            interpolation: Interpolation::CubicHermite,
+        }
     }
 }
 
@@ -68,14 +102,16 @@ pub struct Gap {
     pub end: f64,
 }
 
-/// Time-associated poses of the two trajectories.
+/// Time-associated poses of the two trajectories, at the camera stamps.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Associated {
-    /// Sample times in the reference clock.
+    /// Sample times in the reference clock (`τ_k + δ`).
     pub stamps: Vec<f64>,
-    /// Reference poses at the samples.
+    /// The camera stamps `τ_k` of the samples (target clock).
+    pub target_stamps: Vec<f64>,
+    /// Reference poses at the samples (interpolated).
     pub reference: Vec<SE3>,
-    /// Target poses at the samples (target clock `τ = t − δ`).
+    /// Target poses at the samples (the camera poses as measured).
     pub target: Vec<SE3>,
     /// VO segment of each sample.
     pub segments: Vec<usize>,
@@ -83,10 +119,9 @@ pub struct Associated {
     pub continuous: Vec<bool>,
     /// Gaps found in either trajectory.
     pub gaps: Vec<Gap>,
-    /// Queries dropped because they fell in a gap or outside the denser trajectory.
+    /// Camera poses dropped because their LiDAR time fell in a LiDAR gap or outside the LiDAR
+    /// trajectory.
     pub dropped: usize,
-    /// Which trajectory was interpolated.
-    pub interpolated: Side,
     /// Target steps detected as relocalization jumps (index of the pose after the jump).
     pub jumps: Vec<usize>,
 }
@@ -218,66 +253,53 @@ pub fn associate(
     if ts + offset >= re || te + offset <= rs {
         return Err(AssociationError::NoOverlap { ref_start: rs, ref_end: re, tgt_start: ts, tgt_end: te, offset });
     }
+    if !(settings.camera_gap_periods.is_finite() && settings.camera_gap_periods >= 0.0) {
+        return Err(AssociationError::BadSettings(format!(
+            "camera_gap_periods must be >= 0, got {}",
+            settings.camera_gap_periods
+        )));
+    }
     let jumps = detect_jumps(target, settings.jump_factor);
-    let segment_of_target = |k: usize| jumps.iter().filter(|&&j| j <= k).count();
+    let camera_gap = settings.max_gap_s.max(settings.camera_gap_periods * median_period(&target.stamps));
     let mut gaps = gaps_of(&reference.stamps, settings.max_gap_s, Side::Reference, 0.0);
-    gaps.extend(gaps_of(&target.stamps, settings.max_gap_s, Side::Target, offset));
-    let in_gap = |t: f64, side: Side| gaps.iter().any(|g| g.side == side && t > g.start && t < g.end);
-    let interpolate_target = median_period(&target.stamps) <= median_period(&reference.stamps);
+    gaps.extend(gaps_of(&target.stamps, camera_gap, Side::Target, offset));
+    let lidar_gap_at = |t: f64| gaps.iter().any(|g| g.side == Side::Reference && t > g.start && t < g.end);
+    // A step (t0, t1) of the samples crosses a gap of either trajectory.
+    let crosses_gap = |t0: f64, t1: f64| gaps.iter().any(|g| g.start < t1 && g.end > t0);
     let ref_snippet = PoseSnippet::new(reference.stamps.clone(), reference.poses.clone())
-        .map_err(|e| AssociationError::BadSettings(e.to_string()))?;
-    let tgt_snippet = PoseSnippet::new(target.stamps.clone(), target.poses.clone())
-        .map_err(|e| AssociationError::BadSettings(e.to_string()))?;
+        .map_err(|e| AssociationError::BadSettings(e.to_string()))?
+        .with_interpolation(settings.interpolation);
     let mut out = Associated {
         stamps: Vec::new(),
+        target_stamps: Vec::new(),
         reference: Vec::new(),
         target: Vec::new(),
         segments: Vec::new(),
         continuous: Vec::new(),
         gaps: Vec::new(),
         dropped: 0,
-        interpolated: if interpolate_target { Side::Target } else { Side::Reference },
         jumps: jumps.clone(),
     };
-    // Index of the target interval containing τ (for segments): the pose at or before τ.
-    let target_index = |tau: f64| target.stamps.partition_point(|&s| s <= tau).saturating_sub(1);
-    let mut previous_ok = false;
-    let mut previous_segment = usize::MAX;
-    let queries: Vec<f64> =
-        if interpolate_target { reference.stamps.clone() } else { target.stamps.iter().map(|s| s + offset).collect() };
-    for (q_index, &t) in queries.iter().enumerate() {
-        let tau = t - offset;
-        let usable =
-            !in_gap(t, Side::Reference) && !in_gap(t, Side::Target) && ref_snippet.covers(t) && tgt_snippet.covers(tau);
-        if !usable {
+    let mut previous: Option<(f64, usize)> = None;
+    let mut segment = 0;
+    for (k, (&tau, pose)) in target.stamps.iter().zip(&target.poses).enumerate() {
+        if jumps.contains(&k) {
+            segment += 1;
+        }
+        let t = tau + offset;
+        if !ref_snippet.covers(t) || lidar_gap_at(t) {
             out.dropped += 1;
-            previous_ok = false;
+            previous = None;
             continue;
         }
-        let (r, c) = if interpolate_target {
-            (
-                reference.poses[q_index],
-                tgt_snippet.pose_at(tau).map_err(|e| AssociationError::BadSettings(e.to_string()))?,
-            )
-        } else {
-            (ref_snippet.pose_at(t).map_err(|e| AssociationError::BadSettings(e.to_string()))?, target.poses[q_index])
-        };
-        // The segment of the camera pose: the one of the target pose at or before τ (an
-        // interpolated pose across a jump step belongs to neither: drop it).
-        let k = target_index(tau);
-        if interpolate_target && jumps.contains(&(k + 1)) && target.stamps[k] < tau {
-            out.dropped += 1;
-            previous_ok = false;
-            continue;
-        }
-        let segment = segment_of_target(k);
-        out.continuous.push(previous_ok && segment == previous_segment);
+        let r = ref_snippet.pose_at(t).map_err(|e| AssociationError::BadSettings(e.to_string()))?;
+        out.continuous.push(previous.is_some_and(|(t0, s0)| s0 == segment && !crosses_gap(t0, t)));
         out.stamps.push(t);
+        out.target_stamps.push(tau);
         out.reference.push(r);
-        out.target.push(c);
+        out.target.push(*pose);
         out.segments.push(segment);
-        previous_ok = true;
-        previous_segment = segment;
+        previous = Some((t, segment));
     }
     out.gaps = gaps;
     Ok(out)
@@ -286,17 +308,26 @@ pub fn associate(
 /// The motion pairs of associated samples; see the module documentation. Also returns, per pair,
 /// the sample indices `(k, k + m)`.
 pub fn motion_pairs(associated: &Associated, settings: &AssociationSettings) -> (Vec<MotionPair>, Vec<(usize, usize)>) {
+    // Stamps are compared with a tolerance so that a span of exactly the interval (30 camera
+    // periods of 1/30 s) counts as reaching it despite rounding.
+    const EPS: f64 = 1e-9;
     let n = associated.stamps.len();
+    let stride = settings.pair_interval_s / settings.pairs_per_interval.max(1) as f64;
     let mut pairs = Vec::new();
     let mut index = Vec::new();
+    let mut next_start = f64::NEG_INFINITY;
     let mut k = 0;
     while k < n {
+        if associated.stamps[k] < next_start - EPS {
+            k += 1;
+            continue;
+        }
         // The smallest m reaching the interval over continuous steps.
         let mut j = k;
         let mut ok = false;
         while j + 1 < n && associated.continuous[j + 1] {
             j += 1;
-            if associated.stamps[j] - associated.stamps[k] >= settings.pair_interval_s {
+            if associated.stamps[j] - associated.stamps[k] >= settings.pair_interval_s - EPS {
                 ok = true;
                 break;
             }
@@ -308,9 +339,10 @@ pub fn motion_pairs(associated: &Associated, settings: &AssociationSettings) -> 
                 segment: associated.segments[k],
             });
             index.push((k, j));
-            k = j;
+            next_start = associated.stamps[k] + stride;
+            k += 1;
         } else {
-            // Skip to the next continuous run.
+            // No pair from here to the end of this continuous run: skip to the next run.
             k = j + 1;
         }
     }
@@ -338,20 +370,37 @@ mod tests {
     }
 
     #[test]
-    fn interpolates_the_denser_trajectory_at_the_sparser_stamps() {
+    fn samples_at_the_camera_stamps_with_the_lidar_interpolated() {
         let lidar = traj(0.0, 20.0, 10.0, 0.0);
         // camera at 30 Hz with δ = 0.05: camera time τ shows true time τ + δ
         let camera = traj(0.3, 19.7, 30.0, 0.05);
         let a = associate(&lidar, &camera, 0.05, &AssociationSettings::default()).unwrap();
-        assert_eq!(a.interpolated, Side::Target);
         assert!(a.gaps.is_empty() && a.jumps.is_empty());
+        assert_eq!(a.stamps.len() + a.dropped, camera.len());
+        let geodesic = AssociationSettings { interpolation: Interpolation::Geodesic, ..AssociationSettings::default() };
+        let g = associate(&lidar, &camera, 0.05, &geodesic).unwrap();
+        let (mut worst_cubic, mut worst_geodesic) = (0.0f64, 0.0f64);
         for (k, &t) in a.stamps.iter().enumerate() {
-            // geodesic interpolation of a smooth motion at 30 Hz: close to the true pose
-            let err = a.target[k].between(&pose(t)).log().norm();
-            assert!(err < 2e-3, "sample {k}: {err}");
+            // the camera poses as measured, at their own stamps
+            let j = camera.stamps.iter().position(|&s| s == a.target_stamps[k]).unwrap();
+            assert_eq!(a.target[k], camera.poses[j]);
+            assert!((t - a.target_stamps[k] - 0.05).abs() < 1e-12);
+            worst_cubic = worst_cubic.max(a.reference[k].between(&pose(t)).log().norm());
+            worst_geodesic = worst_geodesic.max(g.reference[k].between(&pose(t)).log().norm());
         }
+        // the cubic interpolation of the 10 Hz LiDAR is far closer to the truth than the geodesic
+        assert!(worst_geodesic > 5e-4 && worst_cubic < worst_geodesic / 10.0, "{worst_cubic} vs {worst_geodesic}");
         let (pairs, _) = motion_pairs(&a, &AssociationSettings::default());
         assert!(pairs.len() > 15);
+        // A keyframe camera (irregular, up to 0.67 s apart: longer than max_gap_s) is not a
+        // string of gaps.
+        let mut keyframes = traj(0.3, 19.7, 30.0, 0.05);
+        let keep: Vec<usize> = (0..keyframes.len()).filter(|k| [0, 5, 25].contains(&(k % 40))).collect();
+        keyframes.stamps = keep.iter().map(|&k| keyframes.stamps[k]).collect();
+        keyframes.poses = keep.iter().map(|&k| keyframes.poses[k]).collect();
+        let a = associate(&lidar, &keyframes, 0.05, &AssociationSettings::default()).unwrap();
+        assert!(a.gaps.is_empty(), "{:?}", a.gaps);
+        assert!(motion_pairs(&a, &AssociationSettings::default()).0.len() > 10);
     }
 
     #[test]
@@ -370,7 +419,7 @@ mod tests {
             }
         }
         let a = associate(&lidar, &camera, 0.0, &AssociationSettings::default()).unwrap();
-        assert_eq!(a.gaps.len(), 1);
+        assert_eq!(a.gaps.len(), 1, "{:?}", a.gaps);
         assert_eq!(a.gaps[0].side, Side::Target);
         assert_eq!(a.jumps.len(), 1);
         assert!(a.segments.contains(&1));

@@ -370,16 +370,22 @@ pub fn calibrate_trajectories(
         .zip(&pairs)
         .zip(&cf.inliers)
         .filter(|(_, &inl)| inl)
-        .map(|(((i, j), p), _)| PairStamps { t_a: assoc.stamps[*i], t_b: assoc.stamps[*j], segment: p.segment })
+        .map(|(((i, j), p), _)| PairStamps {
+            tau_a: assoc.target_stamps[*i],
+            tau_b: assoc.target_stamps[*j],
+            segment: p.segment,
+        })
         .collect();
 
     // Nonlinear hand-eye refinement.
     progress(Stage::Refinement);
     let lidar_snippet = PoseSnippet::new(lidar.stamps.clone(), lidar.poses.clone())
-        .map_err(|e| PipelineError::Input(format!("the LiDAR trajectory: {e}")))?;
+        .map_err(|e| PipelineError::Input(format!("the LiDAR trajectory: {e}")))?
+        .with_interpolation(settings.association.interpolation);
     let camera_snippet = PoseSnippet::new(camera.stamps.clone(), camera.poses.clone())
         .map_err(|e| PipelineError::Input(format!("the camera trajectory: {e}")))?;
     let mut rs = settings.refine.clone();
+    rs.observability_information_share /= settings.association.pairs_per_interval.max(1) as f64;
     rs.estimate_scale = !settings.camera_metric;
     rs.estimate_time_offset = estimate_delta;
     let scale0 = cf.solution.scales.iter().copied().find(|s| s.is_finite() && *s > 0.0).unwrap_or(1.0);
@@ -460,9 +466,12 @@ pub fn calibrate_trajectories(
             let inside: Vec<PairStamps> = stamps
                 .iter()
                 .copied()
-                .filter(|p| fused_snippet.covers(p.t_a - delta) && fused_snippet.covers(p.t_b - delta))
+                .filter(|p| {
+                    [p.tau_a, p.tau_b].iter().all(|&tau| fused_snippet.covers(tau) && lidar_snippet.covers(tau + delta))
+                })
                 .collect();
             let mut rs2 = settings.refine.clone();
+            rs2.observability_information_share = rs.observability_information_share;
             rs2.estimate_scale = false;
             rs2.estimate_time_offset = false;
             let stage2 = refine(

@@ -5,13 +5,39 @@
 //!
 //! # Problem
 //!
-//! One [`HandEyeFactor`] per motion pair `(t_a, t_b)` (reference clock): the LiDAR motion
-//! `A = T_L(t_a)⁻¹ T_L(t_b)` and either the camera motion interpolated at `t − δ` (time offset
-//! estimated: the factor holds the camera poses around the pair and differentiates through
-//! the interpolation) or the fixed camera motion at `t − δ₀`. Motion covariances come from the
-//! per-pose noise: for `A = T_a⁻¹ T_b` with independent right perturbations of `T_a`, `T_b`,
-//! `Σ_A = Ad(A⁻¹) Σ_a Ad(A⁻¹)ᵀ + Σ_b`. The factors' noise is re-propagated at the estimate
-//! and the problem solved again (two rounds).
+//! One [`HandEyeFactor`] per motion pair `(τ_a, τ_b)` of camera stamps (camera clock): the
+//! camera motion `B = T_C(τ_a)⁻¹ T_C(τ_b)` between the camera poses as measured, and the LiDAR
+//! motion `A = T_L(τ_a + δ)⁻¹ T_L(τ_b + δ)` interpolated from the LiDAR trajectory (with the
+//! snippet's interpolation; the pipeline uses the C¹ cubic). With the time offset estimated the
+//! factor holds the LiDAR poses around the pair and differentiates through the interpolation
+//! ([`HandEyeFactor::with_lidar_time_offset`]); otherwise `A` is fixed at `δ₀`. Motion
+//! covariances come from the per-pose noise: for `A = T_a⁻¹ T_b` with independent right
+//! perturbations of `T_a`, `T_b`, `Σ_A = Ad(A⁻¹) Σ_a Ad(A⁻¹)ᵀ + Σ_b`. The factors' noise is
+//! re-propagated at the estimate and the problem solved again (two rounds).
+//!
+//! # Why the LiDAR side moves with `δ`
+//!
+//! Interpolating the camera at `t − δ` instead (as this module first did) biases `δ`: the
+//! interpolated pose between two noisy camera poses has the variance `((1 − α)² + α²) σ²`, half
+//! as large mid-interval as at a pose, so with fixed weights the expected cost falls as `δ`
+//! moves the queries away from the camera poses, and the minimum moves with it (errors in
+//! variables). Keeping the camera poses at their stamps leaves only the LiDAR's interpolated
+//! noise to depend on `δ` (smaller noise, 10 Hz instead of 30 Hz: a much weaker pull), and the
+//! cubic interpolation keeps the 10 Hz interpolation error (also `δ`-dependent) small.
+//!
+//! Measured with `examples/time_offset_study.rs` (90 s handheld walk, LiDAR 10 Hz, VO 30 Hz,
+//! six seeds, two-stage result, default noise settings):
+//!
+//! * noise-free: `δ` exact either way (< 0.03 ms), also with the geodesic LiDAR interpolation
+//!   (its error alone does not bias `δ`);
+//! * camera interpolated (before): camera noise alone (1 mrad / 3 mm), RMS error 3.5 ms when the
+//!   true `δ` puts the queries on camera poses, 0.3 ms when it puts them mid-interval, mean
+//!   +2.8 ms (towards mid-interval) at `δ` = 37 ms; LiDAR noise alone 0.2–0.35 ms; both 2.7–4.1
+//!   ms RMS at the offsets on or near camera poses;
+//! * LiDAR interpolated (cubic), three interleaved chains of pairs: camera noise alone 0.32 ms
+//!   RMS whatever the offset, both 0.48–0.55 ms; the reported σ is 0.76 ms with the default
+//!   (larger than simulated) noise settings and 0.54 ms with the simulator's, i.e. the error is
+//!   about one σ.
 //!
 //! # Observability
 //!
@@ -20,7 +46,12 @@
 //! translation blocks (conditioned on each other) are eigen-decomposed separately (units
 //! differ): a direction is **weak** when its eigenvalue is below `observability_threshold`
 //! times the block's largest, or its standard deviation `1/√λ` exceeds the absolute limit
-//! (`max_rotation_std`, `max_translation_std`). Weak directions are reported as LiDAR-frame axes
+//! (`max_rotation_std`, `max_translation_std`). The absolute test counts the share
+//! `observability_information_share` of the information: with `n` interleaved chains of pairs
+//! over the same motion (`AssociationSettings::pairs_per_interval`) the pipeline sets it to
+//! `1/n`, so that the test asks what one chain of pairs determines and resampling the same
+//! motion into more pairs does not change which directions are weak (the reported covariance
+//! uses all of it). Weak directions are reported as LiDAR-frame axes
 //! (`R_X d`) and held at the prior mean (or the initial value) by a
 //! [`DirectionalPriorSE3`] with the hold's standard deviation; the reported covariance is the
 //! one of that held problem, so the held directions show the hold's σ, not a made-up
@@ -58,6 +89,9 @@ pub struct RefineSettings {
     pub camera_pose_covariance: Matrix6<f64>,
     /// Relative information threshold for weak directions.
     pub observability_threshold: f64,
+    /// Share of the information the absolute σ test of weak directions counts (module
+    /// documentation), in `(0, 1]`.
+    pub observability_information_share: f64,
     /// Absolute limits: a direction whose σ exceeds them is weak (rad, m).
     pub max_rotation_std: f64,
     /// See `max_rotation_std`.
@@ -68,7 +102,7 @@ pub struct RefineSettings {
     pub hold_translation_std: f64,
     /// χ² (6 dof) above which a pair counts as an outlier at the solution.
     pub outlier_chi2: f64,
-    /// Extra camera time kept around each pair for the time offset to move in, seconds.
+    /// Extra LiDAR time kept around each pair for the time offset to move in, seconds.
     pub time_margin_s: f64,
     /// Solver options.
     pub solver: SolverOptions,
@@ -84,6 +118,7 @@ impl Default for RefineSettings {
             lidar_pose_covariance: cov(0.05f64.to_radians(), 0.005),
             camera_pose_covariance: cov(0.1f64.to_radians(), 0.01),
             observability_threshold: 1e-3,
+            observability_information_share: 1.0,
             max_rotation_std: 2.0f64.to_radians(),
             max_translation_std: 0.1,
             hold_rotation_std: 1e-3f64.to_radians(),
@@ -95,13 +130,13 @@ impl Default for RefineSettings {
     }
 }
 
-/// One motion pair for the refinement: reference-clock stamps and VO segment.
+/// One motion pair for the refinement: camera stamps (camera clock) and VO segment.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PairStamps {
-    /// Start, reference clock.
-    pub t_a: f64,
-    /// End, reference clock.
-    pub t_b: f64,
+    /// Start, camera clock (the stamp of a camera pose).
+    pub tau_a: f64,
+    /// End, camera clock.
+    pub tau_b: f64,
     /// VO segment.
     pub segment: usize,
 }
@@ -176,11 +211,12 @@ fn motion_covariance(motion: &SE3, cov_a: &Matrix6<f64>, cov_b: &Matrix6<f64>) -
 
 /// The inputs of [`refine`].
 pub struct RefineInput<'a> {
-    /// The LiDAR trajectory (reference clock), with per-pose covariances if known.
+    /// The LiDAR trajectory (reference clock), interpolated as the snippet says (the cubic
+    /// Hermite is recommended at 10 Hz).
     pub lidar: &'a PoseSnippet,
     /// Per-pose LiDAR covariances (same length as `lidar`), if known.
     pub lidar_covariances: Option<&'a [Matrix6<f64>]>,
-    /// The camera trajectory (camera clock).
+    /// The camera trajectory (camera clock); the pairs' stamps should be its stamps.
     pub camera: &'a PoseSnippet,
     /// The motion pairs.
     pub pairs: &'a [PairStamps],
@@ -214,11 +250,16 @@ fn build_factors(
     let mut out = Vec::with_capacity(input.pairs.len());
     for (i, p) in input.pairs.iter().enumerate() {
         let err = |m: String| RefineError::Pair { pair: i, message: m };
-        let la = input.lidar.pose_at(p.t_a).map_err(|e| err(e.to_string()))?;
-        let lb = input.lidar.pose_at(p.t_b).map_err(|e| err(e.to_string()))?;
+        let (ta, tb) = (p.tau_a + delta, p.tau_b + delta);
+        let la = input.lidar.pose_at(ta).map_err(|e| err(e.to_string()))?;
+        let lb = input.lidar.pose_at(tb).map_err(|e| err(e.to_string()))?;
         let a = la.between(&lb);
-        let cov_a = motion_covariance(&a, &lidar_cov_at(input, settings, p.t_a), &lidar_cov_at(input, settings, p.t_b));
+        let cov_a = motion_covariance(&a, &lidar_cov_at(input, settings, ta), &lidar_cov_at(input, settings, tb));
         let cam_cov_pose = settings.camera_pose_covariance;
+        let ca = input.camera.pose_at(p.tau_a).map_err(|e| err(e.to_string()))?;
+        let cb = input.camera.pose_at(p.tau_b).map_err(|e| err(e.to_string()))?;
+        let b = ca.between(&cb);
+        let camera = MeasuredMotion::new(b, motion_covariance(&b, &cam_cov_pose, &cam_cov_pose));
         let scale = if settings.estimate_scale {
             values.get::<VectorVariable>(scale_key(p.segment)).map(|v| v.0[0]).unwrap_or(1.0)
         } else {
@@ -228,44 +269,28 @@ fn build_factors(
         let scale_k = settings.estimate_scale.then(|| scale_key(p.segment));
         let f = if settings.estimate_time_offset {
             let window = input
-                .camera
+                .lidar
                 .window(
-                    (p.t_a - delta - settings.time_margin_s).max(input.camera.start()),
-                    (p.t_b - delta + settings.time_margin_s).min(input.camera.end()),
+                    (ta - settings.time_margin_s).max(input.lidar.start()),
+                    (tb + settings.time_margin_s).min(input.lidar.end()),
                 )
                 .map_err(|e| err(e.to_string()))?;
-            let cb = input.camera.pose_at(p.t_b - delta).map_err(|e| err(e.to_string()))?;
-            let ca = input.camera.pose_at(p.t_a - delta).map_err(|e| err(e.to_string()))?;
-            let cov_b = motion_covariance(&ca.between(&cb), &cam_cov_pose, &cam_cov_pose);
-            HandEyeFactor::with_time_offset(
+            HandEyeFactor::with_lidar_time_offset(
                 EXTRINSIC_KEY,
                 scale_k,
                 TIME_OFFSET_KEY,
-                MeasuredMotion::new(a, cov_a),
-                [p.t_a, p.t_b],
                 window,
-                cov_b,
+                [p.tau_a, p.tau_b],
+                cov_a,
+                camera,
                 reference,
             )
         } else {
-            let ca = input.camera.pose_at(p.t_a - delta).map_err(|e| err(e.to_string()))?;
-            let cb = input.camera.pose_at(p.t_b - delta).map_err(|e| err(e.to_string()))?;
-            let b = ca.between(&cb);
-            let cov_b = motion_covariance(&b, &cam_cov_pose, &cam_cov_pose);
             match scale_k {
-                Some(s) => HandEyeFactor::with_scale(
-                    EXTRINSIC_KEY,
-                    s,
-                    MeasuredMotion::new(a, cov_a),
-                    MeasuredMotion::new(b, cov_b),
-                    reference,
-                ),
-                None => HandEyeFactor::new(
-                    EXTRINSIC_KEY,
-                    MeasuredMotion::new(a, cov_a),
-                    MeasuredMotion::new(b, cov_b),
-                    reference,
-                ),
+                Some(s) => {
+                    HandEyeFactor::with_scale(EXTRINSIC_KEY, s, MeasuredMotion::new(a, cov_a), camera, reference)
+                }
+                None => HandEyeFactor::new(EXTRINSIC_KEY, MeasuredMotion::new(a, cov_a), camera, reference),
             }
         }
         .map_err(|e| err(e.to_string()))?;
@@ -341,8 +366,9 @@ fn extrinsic_information(h: &DMatrix<f64>) -> Matrix6<f64> {
 type BlockDirection = (nalgebra::Vector3<f64>, f64, f64);
 
 /// Weak directions of one 3x3 information block (rotation or translation, conditioned on the
-/// other), as tangent directions with their relative eigenvalues and σ.
-fn weak_in_block(block: &Matrix3<f64>, threshold: f64, max_std: f64) -> (Vec<BlockDirection>, [f64; 3]) {
+/// other), as tangent directions with their relative eigenvalues and σ; the σ test counts the
+/// share `share` of the information.
+fn weak_in_block(block: &Matrix3<f64>, threshold: f64, max_std: f64, share: f64) -> (Vec<BlockDirection>, [f64; 3]) {
     let eig = block.symmetric_eigen();
     let max = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
     let mut ev = [eig.eigenvalues[0], eig.eigenvalues[1], eig.eigenvalues[2]];
@@ -352,7 +378,7 @@ fn weak_in_block(block: &Matrix3<f64>, threshold: f64, max_std: f64) -> (Vec<Blo
         let l = eig.eigenvalues[i].max(0.0);
         let rel = if max > 0.0 { l / max } else { 0.0 };
         let std = if l > 0.0 { 1.0 / l.sqrt() } else { f64::INFINITY };
-        if rel < threshold || std > max_std {
+        if rel < threshold || std > max_std * share.sqrt() {
             weak.push((eig.eigenvectors.column(i).into_owned(), rel, std));
         }
     }
@@ -436,8 +462,10 @@ pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined,
             _ => haa,
         }
     };
-    let (weak_r, ev_r) = weak_in_block(&cond(0, 3), settings.observability_threshold, settings.max_rotation_std);
-    let (weak_t, ev_t) = weak_in_block(&cond(3, 0), settings.observability_threshold, settings.max_translation_std);
+    let share = settings.observability_information_share.clamp(f64::MIN_POSITIVE, 1.0);
+    let (weak_r, ev_r) = weak_in_block(&cond(0, 3), settings.observability_threshold, settings.max_rotation_std, share);
+    let (weak_t, ev_t) =
+        weak_in_block(&cond(3, 0), settings.observability_threshold, settings.max_translation_std, share);
     let x = *values.get::<SE3>(EXTRINSIC_KEY).unwrap_or(&input.extrinsic);
     let mut weak = Vec::new();
     let mut hold_dirs_r = Vec::new();

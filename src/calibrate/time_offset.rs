@@ -14,6 +14,11 @@
 //! 1. Each trajectory's angular speed `‖Log(R_kᵀ R_{k+1})‖ / (t_{k+1} − t_k)` (rad/s) at the
 //!    interval mid-times, resampled on a uniform grid of step `h` by linear interpolation and
 //!    smoothed by a centred moving average of `smoothing_s` (VO rotations are noisy).
+//!    Steps that are not a measurement of the motion are left out (no value on the grid near
+//!    them, rather than an interpolated one): a gap (a step longer than `max_gap_s` and than
+//!    `gap_periods` median steps), a jump (an angular speed above `jump_factor` times the
+//!    median, as a relocalization into a new map gives; one such spike of tens of rad/s would
+//!    otherwise dominate the correlation), and a repeated pose (frozen output).
 //! 2. For each candidate `δ = j h`, `|δ| ≤ range`, the normalized (Pearson) correlation of
 //!    `ω_L(t)` and `ω_C(t − δ)` over the grid points where both exist; candidates whose overlap
 //!    is below `min_overlap_s` are skipped.
@@ -39,11 +44,26 @@ pub struct TimeOffsetSearch {
     pub smoothing_s: f64,
     /// Minimum overlap of the two signals for a candidate, seconds.
     pub min_overlap_s: f64,
+    /// A step longer than this (and than `gap_periods` median steps) is a gap, seconds.
+    pub max_gap_s: f64,
+    /// See `max_gap_s`.
+    pub gap_periods: f64,
+    /// A step whose angular speed exceeds this factor times the median is a jump.
+    pub jump_factor: f64,
 }
 
 impl Default for TimeOffsetSearch {
     fn default() -> Self {
-        Self { center_s: 0.0, range_s: 0.2, step_s: 0.002, smoothing_s: 0.05, min_overlap_s: 5.0 }
+        Self {
+            center_s: 0.0,
+            range_s: 0.2,
+            step_s: 0.002,
+            smoothing_s: 0.05,
+            min_overlap_s: 5.0,
+            max_gap_s: 0.5,
+            gap_periods: 10.0,
+            jump_factor: 20.0,
+        }
     }
 }
 
@@ -89,15 +109,32 @@ pub enum TimeOffsetError {
     },
 }
 
-/// Angular speed at interval mid-times: `(t_mid, ‖ω‖)`.
-fn angular_speed(stamps: &[f64], poses: &[SE3]) -> Vec<(f64, f64)> {
-    stamps
+/// Angular speed at interval mid-times: `(t_mid, ‖ω‖)`, NaN for a step that is a gap, a jump
+/// or a repeated pose (module documentation).
+fn angular_speed(stamps: &[f64], poses: &[SE3], search: &TimeOffsetSearch) -> Vec<(f64, f64)> {
+    let steps: Vec<(f64, f64, f64, bool)> = stamps
         .windows(2)
         .zip(poses.windows(2))
         .filter_map(|(t, p)| {
             let dt = t[1] - t[0];
-            (dt > 0.0).then(|| (0.5 * (t[0] + t[1]), p[0].rotation.inverse().compose(&p[1].rotation).log().norm() / dt))
+            (dt > 0.0).then(|| {
+                let angle = p[0].rotation.inverse().compose(&p[1].rotation).log().norm();
+                (0.5 * (t[0] + t[1]), angle / dt, dt, p[0] == p[1])
+            })
         })
+        .collect();
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(0.0)
+    };
+    let period = median(steps.iter().map(|s| s.2).collect());
+    let speed = median(steps.iter().map(|s| s.1).collect());
+    let max_dt = search.max_gap_s.max(search.gap_periods * period);
+    // Floor: a nearly still trajectory (median ~0) must not make every small motion a jump.
+    let max_speed = search.jump_factor * speed.max(1e-3);
+    steps
+        .into_iter()
+        .map(|(t, w, dt, repeated)| (t, if dt > max_dt || w > max_speed || repeated { f64::NAN } else { w }))
         .collect()
 }
 
@@ -125,25 +162,34 @@ impl Gridded {
         }
         let half = (smoothing / h / 2.0).round() as usize;
         if half > 0 && values.len() > 2 * half {
-            let mut prefix = vec![0.0; values.len() + 1];
+            // Moving average over the values present (NaN: missing); a missing value stays so.
+            let mut prefix = vec![(0.0, 0usize); values.len() + 1];
             for (i, v) in values.iter().enumerate() {
-                prefix[i + 1] = prefix[i] + v;
+                let (sum, count) = prefix[i];
+                prefix[i + 1] = if v.is_nan() { (sum, count) } else { (sum + v, count + 1) };
             }
             values = (0..values.len())
                 .map(|i| {
                     let lo = i.saturating_sub(half);
                     let hi = (i + half + 1).min(values.len());
-                    (prefix[hi] - prefix[lo]) / (hi - lo) as f64
+                    let (sum, count) = (prefix[hi].0 - prefix[lo].0, prefix[hi].1 - prefix[lo].1);
+                    if values[i].is_nan() || count == 0 {
+                        f64::NAN
+                    } else {
+                        sum / count as f64
+                    }
                 })
                 .collect();
         }
         Some(Self { t0: first, h, values })
     }
 
+    /// Standard deviation of the values present.
     fn std(&self) -> f64 {
-        let n = self.values.len() as f64;
-        let mean = self.values.iter().sum::<f64>() / n;
-        (self.values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt()
+        let present: Vec<f64> = self.values.iter().copied().filter(|v| !v.is_nan()).collect();
+        let n = present.len().max(1) as f64;
+        let mean = present.iter().sum::<f64>() / n;
+        (present.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt()
     }
 }
 
@@ -169,8 +215,9 @@ impl Shifted {
     }
 }
 
-/// Pearson correlation of `lidar(t)` and `camera(t − δ_j)` on the LiDAR grid (see [`Shifted`]);
-/// `None` when the overlap is shorter than `min_overlap` seconds.
+/// Pearson correlation of `lidar(t)` and `camera(t − δ_j)` on the LiDAR grid (see [`Shifted`])
+/// over the points where both are present; `None` when they cover less than `min_overlap`
+/// seconds.
 fn correlation(lidar: &Gridded, camera: &Shifted, j: i64, min_overlap: f64) -> Option<f64> {
     // Valid k: 0 ≤ k < len_L and 0 ≤ k − j + origin < len_C'.
     let shift = camera.origin - j;
@@ -180,16 +227,24 @@ fn correlation(lidar: &Gridded, camera: &Shifted, j: i64, min_overlap: f64) -> O
         return None;
     }
     let (mut sx, mut sy, mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut count = 0usize;
     let xs = &lidar.values[k0 as usize..k1 as usize];
     let ys = &camera.values[(k0 + shift) as usize..(k1 + shift) as usize];
     for (&x, &y) in xs.iter().zip(ys) {
+        if x.is_nan() || y.is_nan() {
+            continue;
+        }
+        count += 1;
         sx += x;
         sy += y;
         sxx += x * x;
         syy += y * y;
         sxy += x * y;
     }
-    let n = (k1 - k0) as f64;
+    if count < 3 || (count - 1) as f64 * lidar.h < min_overlap {
+        return None;
+    }
+    let n = count as f64;
     let cov = sxy / n - sx / n * sy / n;
     let vx = sxx / n - (sx / n).powi(2);
     let vy = syy / n - (sy / n).powi(2);
@@ -203,7 +258,13 @@ pub fn estimate_time_offset(
     camera: (&[f64], &[SE3]),
     search: &TimeOffsetSearch,
 ) -> Result<TimeOffsetEstimate, TimeOffsetError> {
-    for (name, v) in [("range_s", search.range_s), ("step_s", search.step_s), ("min_overlap_s", search.min_overlap_s)] {
+    for (name, v) in [
+        ("range_s", search.range_s),
+        ("step_s", search.step_s),
+        ("min_overlap_s", search.min_overlap_s),
+        ("max_gap_s", search.max_gap_s),
+        ("jump_factor", search.jump_factor),
+    ] {
         if !(v.is_finite() && v > 0.0) {
             return Err(TimeOffsetError::BadSettings(format!("{name} must be a finite value > 0, got {v}")));
         }
@@ -221,9 +282,9 @@ pub fn estimate_time_offset(
         return Err(TimeOffsetError::TooShort("camera"));
     }
     let h = search.step_s;
-    let gl = Gridded::new(&angular_speed(lidar.0, lidar.1), h, search.smoothing_s)
+    let gl = Gridded::new(&angular_speed(lidar.0, lidar.1, search), h, search.smoothing_s)
         .ok_or(TimeOffsetError::TooShort("LiDAR"))?;
-    let gc = Gridded::new(&angular_speed(camera.0, camera.1), h, search.smoothing_s)
+    let gc = Gridded::new(&angular_speed(camera.0, camera.1, search), h, search.smoothing_s)
         .ok_or(TimeOffsetError::TooShort("camera"))?;
     for (which, g) in [("LiDAR", &gl), ("camera", &gc)] {
         let std = g.std();
@@ -302,6 +363,37 @@ mod tests {
             assert!(e.peak_correlation > 0.99, "{}", e.peak_correlation);
             assert!(e.secondary_peak_ratio < 1.0);
         }
+    }
+
+    #[test]
+    fn relocalization_gap_and_frozen_output_do_not_move_the_peak() {
+        let x = SO3::exp(&Vector3::new(0.3, 1.2, -0.4));
+        let delta = 0.02;
+        let (tl, pl) = sample(0.0, 60.0, 10.0, 0.0, &SO3::identity());
+        let (mut tc, mut pc) = sample(0.5, 59.5, 30.0, delta, &x);
+        // Relocalization at 35 s: every later pose in a new map rotated by 1.4 rad (a spike of
+        // 40 rad/s in one step); frozen output over 15–18 s; no poses over 25–27 s.
+        let map = SE3::new(SO3::exp(&Vector3::new(1.0, -0.8, 0.5)), Vector3::zeros());
+        for k in 0..tc.len() {
+            if tc[k] >= 35.0 {
+                pc[k] = map.compose(&pc[k]);
+            }
+            if tc[k] > 15.0 && tc[k] < 18.0 {
+                pc[k] = pc[k - 1];
+            }
+        }
+        let keep: Vec<usize> = (0..tc.len()).filter(|&k| !(25.0..27.0).contains(&tc[k])).collect();
+        tc = keep.iter().map(|&k| tc[k]).collect();
+        pc = keep.iter().map(|&k| pc[k]).collect();
+        let search = TimeOffsetSearch { range_s: 0.15, ..TimeOffsetSearch::default() };
+        let e = estimate_time_offset((&tl, &pl), (&tc, &pc), &search).unwrap();
+        assert!((e.offset_s - delta).abs() < 2e-3, "got {} (peak {})", e.offset_s, e.peak_correlation);
+        assert!(e.peak_correlation > 0.95, "{}", e.peak_correlation);
+        // Without leaving those steps out, the spike decides the correlation (regression guard:
+        // the same data with a jump factor that lets the spike through).
+        let lax = TimeOffsetSearch { jump_factor: 1e9, max_gap_s: 1e9, ..search };
+        let e = estimate_time_offset((&tl, &pl), (&tc, &pc), &lax).unwrap();
+        assert!(e.peak_correlation < 0.9, "{}", e.peak_correlation);
     }
 
     #[test]
