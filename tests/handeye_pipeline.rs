@@ -67,6 +67,7 @@ fn run(s: &Scenario, metric: bool) -> Refined {
         scales: &cf.solution.scales,
         time_offset: t.offset_s,
         prior: None,
+        inherited_holds: &[],
     };
     refine(&input, &rs).unwrap()
 }
@@ -122,4 +123,32 @@ fn planar_motion_flags_the_height_and_holds_it() {
     assert!(dt.xy().norm() < 1e-4, "{dt:?}");
     // Held at the closed form's hold value (0), which is not the truth (0.05): held, not guessed.
     assert!(r.extrinsic.translation.z.abs() < 1e-6, "{dt:?}");
+}
+
+/// The whole pipeline in two-stage and joint mode: low excitation (10 % of the handheld
+/// rotations, monocular) leaves a translation direction undetermined and must be flagged in
+/// both modes — in two-stage mode too, whose second hand-eye solve runs on a fused trajectory
+/// that already contains the first estimate and would hide it — while the normal handheld
+/// recording is flagged in neither.
+#[test]
+fn low_excitation_is_flagged_by_every_mode_and_normal_motion_by_none() {
+    use rigcal::calibrate::pipeline::{calibrate_trajectories, Mode, PipelineSettings, TimeOffsetMode};
+    let base = Scenario::handheld(1);
+    let low = Scenario { excitation: 0.1, scale: 1.5, ..base.clone() };
+    for (scenario, expect_weak) in [(&low, true), (&base, false)] {
+        let (lidar, camera) = scenario.generate();
+        for mode in [Mode::TwoStage, Mode::Joint] {
+            let settings = PipelineSettings {
+                camera_metric: scenario.scale == 1.0,
+                mode,
+                time_offset: TimeOffsetMode::Auto { center_s: 0.0, range_s: 0.15 },
+                ..PipelineSettings::default()
+            };
+            let r = calibrate_trajectories(&lidar, &camera, &settings, &mut |_| {}).unwrap();
+            assert_eq!(!r.weak.is_empty(), expect_weak, "{mode:?}, excitation {}: {:?}", scenario.excitation, r.weak);
+            if expect_weak {
+                assert!(r.weak.iter().all(|w| !w.rotation), "{mode:?}: rotation flagged: {:?}", r.weak);
+            }
+        }
+    }
 }

@@ -4,7 +4,9 @@
 //!
 //! * **two-stage** (the paper): the camera trajectory is optimized with the LiDAR trajectory as
 //!   prior ([`trajectory_fusion`] with `X` and `δ` held at the refinement's values; the scales
-//!   come out of it), then `A X = X B` is solved on the fused, metric camera trajectory;
+//!   come out of it), then `A X = X B` is solved on the fused, metric camera trajectory; the
+//!   directions the refinement found weak stay held there and reported (the fused trajectory
+//!   contains the LiDAR poses moved by the first `X`, so its own information would hide them);
 //! * **joint**: one problem with every camera pose, `X`, the scales and `δ`
 //!   ([`trajectory_fusion`] with everything free; weak directions held as found by the
 //!   refinement), whose marginal covariance is the reported uncertainty.
@@ -408,6 +410,7 @@ pub fn calibrate_trajectories(
             scales: &cf.solution.scales,
             time_offset: delta0,
             prior: settings.prior,
+            inherited_holds: &[],
         },
         &rs,
     )?;
@@ -484,9 +487,15 @@ pub fn calibrate_trajectories(
                     scales: &[1.0],
                     time_offset: delta,
                     prior: settings.prior,
+                    inherited_holds: &refined.holds,
                 },
                 &rs2,
             )?;
+            // What the raw motion leaves undetermined stays reported (and held, above): the
+            // fused trajectory contains the LiDAR poses moved by the first estimate of X, so its
+            // own information would hide it.
+            let mut weak = refined.weak.clone();
+            weak.extend(stage2.weak.iter().cloned());
             // The scales stay the hand-eye ones: the fusion's are biased low by noisy VO steps
             // (errors in variables; see NOTES.md).
             PipelineResult {
@@ -495,7 +504,7 @@ pub fn calibrate_trajectories(
                 inliers: stage2.inliers.iter().filter(|&&b| b).count(),
                 vo_factors: fused.vo_factors,
                 vo_outliers: fused.vo_outliers,
-                weak: stage2.weak.clone(),
+                weak,
                 observability_threshold: rs2.observability_threshold,
                 information_eigenvalues: stage2.information_eigenvalues,
                 ..base

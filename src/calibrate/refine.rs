@@ -228,6 +228,11 @@ pub struct RefineInput<'a> {
     pub time_offset: f64,
     /// Prior on the extrinsic (mean and covariance), also the value weak directions are held at.
     pub prior: Option<(SE3, Matrix6<f64>)>,
+    /// Holds found weak by an earlier stage on the same motion (the two-stage mode's first
+    /// hand-eye solve), applied in every solve and counted in the observability test, so that a
+    /// direction the raw motion does not determine stays held (and reported) when a later stage
+    /// works on a trajectory that already contains the extrinsic's first estimate.
+    pub inherited_holds: &'a [DirectionalPriorSE3],
 }
 
 fn lidar_cov_at(input: &RefineInput, settings: &RefineSettings, t: f64) -> Matrix6<f64> {
@@ -367,14 +372,34 @@ type BlockDirection = (nalgebra::Vector3<f64>, f64, f64);
 
 /// Weak directions of one 3x3 information block (rotation or translation, conditioned on the
 /// other), as tangent directions with their relative eigenvalues and σ; the σ test counts the
-/// share `share` of the information.
-fn weak_in_block(block: &Matrix3<f64>, threshold: f64, max_std: f64, share: f64) -> (Vec<BlockDirection>, [f64; 3]) {
-    let eig = block.symmetric_eigen();
-    let max = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
+/// share `share` of the information. Directions in the span of `held` (already held by an
+/// earlier stage) are projected out and not tested.
+fn weak_in_block(
+    block: &Matrix3<f64>,
+    held: &[nalgebra::Vector3<f64>],
+    threshold: f64,
+    max_std: f64,
+    share: f64,
+) -> (Vec<BlockDirection>, [f64; 3]) {
+    // Orthonormal basis of the held span, and the projector onto its complement.
+    let mut basis: Vec<nalgebra::Vector3<f64>> = Vec::new();
+    for d in held {
+        let mut v = *d;
+        for b in &basis {
+            v -= b * b.dot(&v);
+        }
+        if v.norm() > 1e-6 {
+            basis.push(v.normalize());
+        }
+    }
+    let p = basis.iter().fold(Matrix3::identity(), |p, b| p - b * b.transpose());
+    let eig = (p * block * p).symmetric_eigen();
+    let is_held = |i: usize| (p * eig.eigenvectors.column(i)).norm() < 0.5;
+    let max = (0..3).filter(|&i| !is_held(i)).map(|i| eig.eigenvalues[i]).fold(0.0, f64::max);
     let mut ev = [eig.eigenvalues[0], eig.eigenvalues[1], eig.eigenvalues[2]];
     ev.sort_by(|a, b| b.total_cmp(a));
     let mut weak = Vec::new();
-    for i in 0..3 {
+    for i in (0..3).filter(|&i| !is_held(i)) {
         let l = eig.eigenvalues[i].max(0.0);
         let rel = if max > 0.0 { l / max } else { 0.0 };
         let std = if l > 0.0 { 1.0 / l.sqrt() } else { f64::INFINITY };
@@ -437,9 +462,10 @@ pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined,
         values.insert(TIME_OFFSET_KEY, VectorVariable::scalar(input.time_offset))?;
         keys.push(TIME_OFFSET_KEY);
     }
-    let (values, factors, cost0, iterations0) = solve_rounds(input, settings, values, &[])?;
+    let (values, factors, cost0, iterations0) = solve_rounds(input, settings, values, input.inherited_holds)?;
 
-    // Observability at the solution, before any hold (the prior, if any, counts as data).
+    // Observability at the solution, before any hold (the prior, if any, counts as data); the
+    // inherited holds' directions are left out of the test (they are weak already).
     let mut dyn_factors: Vec<&dyn Factor> = factors.iter().map(|f| f as &dyn Factor).collect();
     let prior_factor;
     if let Some((mean, cov)) = &input.prior {
@@ -463,9 +489,20 @@ pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined,
         }
     };
     let share = settings.observability_information_share.clamp(f64::MIN_POSITIVE, 1.0);
-    let (weak_r, ev_r) = weak_in_block(&cond(0, 3), settings.observability_threshold, settings.max_rotation_std, share);
-    let (weak_t, ev_t) =
-        weak_in_block(&cond(3, 0), settings.observability_threshold, settings.max_translation_std, share);
+    let held = |offset: usize| -> Vec<nalgebra::Vector3<f64>> {
+        input
+            .inherited_holds
+            .iter()
+            .flat_map(|h| h.directions.iter())
+            .map(|d| nalgebra::Vector3::new(d[offset], d[offset + 1], d[offset + 2]))
+            .filter(|v| v.norm() > 0.5)
+            .collect()
+    };
+    let test = |a: usize, b: usize, max_std: f64| {
+        weak_in_block(&cond(a, b), &held(a), settings.observability_threshold, max_std, share)
+    };
+    let (weak_r, ev_r) = test(0, 3, settings.max_rotation_std);
+    let (weak_t, ev_t) = test(3, 0, settings.max_translation_std);
     let x = *values.get::<SE3>(EXTRINSIC_KEY).unwrap_or(&input.extrinsic);
     let mut weak = Vec::new();
     let mut hold_dirs_r = Vec::new();
@@ -491,7 +528,7 @@ pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined,
         hold_dirs_t.push(Vector6::new(0.0, 0.0, 0.0, d.x, d.y, d.z));
     }
     let hold_at = input.prior.map(|(m, _)| m).unwrap_or(input.extrinsic);
-    let mut holds: Vec<DirectionalPriorSE3> = Vec::new();
+    let mut holds: Vec<DirectionalPriorSE3> = input.inherited_holds.to_vec();
     let hold_error = |m: String| RefineError::Pair { pair: 0, message: format!("hold of weak directions: {m}") };
     if !hold_dirs_r.is_empty() {
         holds.push(
@@ -505,7 +542,7 @@ pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined,
                 .map_err(hold_error)?,
         );
     }
-    let (values, factors, final_cost, iterations) = if holds.is_empty() {
+    let (values, factors, final_cost, iterations) = if holds.len() == input.inherited_holds.len() {
         (values, factors, cost0, iterations0)
     } else {
         solve_rounds(input, settings, values, &holds)?
