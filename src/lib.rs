@@ -14,6 +14,7 @@ pub mod inspect;
 pub mod output;
 pub mod simulate;
 pub mod solve;
+pub mod visualize;
 
 pub use rigcal_engine as engine;
 pub use rigcal_factors as factors;

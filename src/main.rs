@@ -9,6 +9,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 mod handeye;
+mod overlay_command;
 mod simulate_command;
 
 #[derive(Parser)]
@@ -128,6 +129,28 @@ enum Command {
         #[arg(long)]
         duration: Option<f64>,
     },
+    /// Check a calibration by eye and by number on a KITTI object frame: writes overlay.png
+    /// (LiDAR points coloured by depth over the greyed image) and colored_cloud.ply (the
+    /// visible points with the image's colours) into DIR, all-or-nothing, and prints the
+    /// edge-alignment score (larger is better). --perturb-deg / --perturb-m rotate / shift the
+    /// extrinsic about / along the camera axis (1,1,1)/√3 to show what a miscalibration does.
+    Overlay {
+        /// KITTI object folder (velodyne/, calib/, image_2/).
+        #[arg(long)]
+        kitti: PathBuf,
+        /// Frame number (NNNNNN).
+        #[arg(long)]
+        frame: usize,
+        /// Rotation perturbation, degrees.
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        perturb_deg: f64,
+        /// Translation perturbation, metres.
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        perturb_m: f64,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Show what a recording or data file holds: a bag's topics, types, counts, rates and time
     /// range (like `ros2 bag info`), a point cloud's fields and size, or a trajectory's poses,
     /// rate and extent.
@@ -195,6 +218,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             camera_frame,
             out,
         }),
+        Command::Overlay { kitti, frame, perturb_deg, perturb_m, out } => {
+            overlay_command::run(overlay_command::Args { kitti, frame, perturb_deg, perturb_m, out })
+        }
         Command::Inspect { file, json } => {
             let report = rigcal::inspect::inspect_path(&file).map_err(InputError::from)?;
             if json {

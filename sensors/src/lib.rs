@@ -6,6 +6,7 @@
 //! * [`error`]: the [`ReadError`] every reader returns (file, line / byte / message, expectation).
 //! * [`trajectory`]: TUM, KITTI, EuRoC and CSV trajectory files.
 //! * [`pointcloud`]: PCD and PLY point clouds.
+//! * [`kitti_object`]: KITTI object-detection frames (scan, image, calibration) in rigcal's terms.
 //! * [`bag`]: MCAP (and ROS 2 sqlite) recordings with ROS 2 CDR messages.
 //! * [`simulation`]: the rig simulator (scenes, motion, LiDAR, IMU, camera, visual odometry).
 //! * [`sensor`]: the [`Sensor`] plugin trait; [`plugins`]: LiDAR, camera, IMU, pose source;
@@ -17,6 +18,7 @@
 pub mod bag;
 pub mod error;
 pub mod imu;
+pub mod kitti_object;
 pub mod plugins;
 pub mod pointcloud;
 pub mod problem;
