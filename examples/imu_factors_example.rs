@@ -19,51 +19,12 @@
 //! `cargo run --release --example imu_factors_example [-- PATH_TO_CSV] [--quiet]`
 
 use anyhow::{bail, Context, Result};
-use nalgebra::{DMatrixViewMut, Vector3, Vector6};
-use rigcal_engine::factor::variable_as;
+use nalgebra::{Vector3, Vector6};
 use rigcal_engine::{
-    Factor, FactorError, FactorGraph, Key, NoiseModel, Optimizer, SolverOptions, Values, Variable, VariablePrior,
-    VectorVariable, SE3, SO3,
+    FactorGraph, Key, NoiseModel, Optimizer, SolverOptions, Values, VariablePrior, VectorVariable, SE3, SO3,
 };
-use rigcal_factors::{ImuBiasRandomWalk, ImuFactor, ImuParams, NavState, PreintegratedImu, PriorSE3};
-use serde::{Deserialize, Serialize};
+use rigcal_factors::{ImuBiasRandomWalk, ImuFactor, ImuParams, NavState, PositionPriorSE3, PreintegratedImu, PriorSE3};
 use std::time::Instant;
-
-/// GTSAM's `GPSFactor` for a `Pose3`: `r = p − z` (the pose's translation against the fix),
-/// `∂r/∂δ = [0, R]` for the right perturbation `T ← T Exp(δ)`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-struct GpsFactor {
-    keys: [Key; 1],
-    z: Vector3<f64>,
-    noise: NoiseModel,
-}
-
-#[typetag::serde]
-impl Factor for GpsFactor {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
-    fn residual_dim(&self) -> usize {
-        3
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn evaluate(
-        &self,
-        vars: &[&dyn Variable],
-        residual: &mut [f64],
-        jacobian: Option<DMatrixViewMut<'_, f64>>,
-    ) -> Result<(), FactorError> {
-        let t = variable_as::<SE3>(vars, 0)?;
-        residual.copy_from_slice((t.translation - self.z).as_slice());
-        if let Some(mut j) = jacobian {
-            j.fill(0.0);
-            j.fixed_view_mut::<3, 3>(0, 3).copy_from(&t.rotation.matrix());
-        }
-        Ok(())
-    }
-}
 
 enum Row {
     Imu(Vector3<f64>, Vector3<f64>),
@@ -167,7 +128,7 @@ fn main() -> Result<()> {
                 k += 1;
                 graph.add(ImuFactor::new(x(k - 1), v(k - 1), x(k), v(k), b(k - 1), pim.clone())?);
                 graph.add(ImuBiasRandomWalk::with_noise(b(k - 1), b(k), bias_noise.clone())?);
-                graph.add(GpsFactor { keys: [x(k)], z: *z, noise: gps_noise.clone() });
+                graph.add(PositionPriorSE3::new(x(k), *z, gps_noise.clone()).map_err(anyhow::Error::msg)?);
                 let predicted = pim.predict(&prev_state, &prev_bias);
                 values.insert(x(k), predicted.pose)?;
                 values.insert(v(k), VectorVariable::from_slice(predicted.velocity.as_slice()))?;

@@ -5,19 +5,15 @@
 //! convergence otherwise), and a small graph solved with the engine's LM that recovers a known
 //! bias.
 
-use nalgebra::{DMatrix, DMatrixViewMut, Matrix3, Vector3, Vector6};
+use nalgebra::{DMatrix, Matrix3, Vector3, Vector6};
 use rand::{rngs::StdRng, Rng, SeedableRng};
-use rigcal_engine::factor::variable_as;
 use rigcal_engine::numeric::check_jacobians;
-use rigcal_engine::{
-    Factor, FactorError, FactorGraph, Key, NoiseModel, Optimizer, SolverOptions, Values, Variable, VectorVariable, SE3,
-    SO3,
-};
+use rigcal_engine::{Factor, FactorGraph, Key, NoiseModel, Optimizer, SolverOptions, Values, VectorVariable, SE3, SO3};
 use rigcal_factors::imu_preintegration::Matrix9;
+use rigcal_factors::PositionPriorSE3;
 use rigcal_factors::{
     ImuBiasRandomWalk, ImuError, ImuFactor, ImuFactorWithExtrinsic, ImuParams, NavState, PreintegratedImu, PriorSE3,
 };
-use serde::{Deserialize, Serialize};
 
 const G: f64 = 9.81;
 
@@ -432,48 +428,6 @@ fn smooth_motion_preintegration_converges_to_the_analytic_end_state() {
 
 // ------------------------------------------------------------------------------ graph
 
-/// A position prior on an SE(3) pose (GTSAM's `GPSFactor`): `r = p − z`, `∂r/∂δ = [0, R]`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-struct PositionPrior {
-    keys: [Key; 1],
-    z: Vector3<f64>,
-    noise: NoiseModel,
-}
-
-#[typetag::serde]
-impl Factor for PositionPrior {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
-    fn residual_dim(&self) -> usize {
-        3
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn evaluate(
-        &self,
-        vars: &[&dyn Variable],
-        residual: &mut [f64],
-        jacobian: Option<DMatrixViewMut<'_, f64>>,
-    ) -> Result<(), FactorError> {
-        let t = variable_as::<SE3>(vars, 0)?;
-        residual.copy_from_slice((t.translation - self.z).as_slice());
-        if let Some(mut j) = jacobian {
-            j.fill(0.0);
-            j.fixed_view_mut::<3, 3>(0, 3).copy_from(&t.rotation.matrix());
-        }
-        Ok(())
-    }
-}
-
-#[test]
-fn position_prior_jacobian() {
-    let mut rng = StdRng::seed_from_u64(2);
-    let f = PositionPrior { keys: [Key(0)], z: rand_vec3(&mut rng, 3.0), noise: NoiseModel::unit(3) };
-    check_jacobians(&f, &[&rand_pose(&mut rng)], 1e-6, 1e-7).unwrap();
-}
-
 #[test]
 fn small_graph_recovers_a_known_bias() {
     let m = SmoothMotion::default();
@@ -513,11 +467,9 @@ fn small_graph_recovers_a_known_bias() {
     let drift = (dead_reckoning.pose.translation - truth[frames - 1].pose.translation).norm();
     factors.add(PriorSE3::new(x(0), truth[0].pose, NoiseModel::isotropic(6, 1e-3).unwrap()));
     for i in (0..frames).step_by(2) {
-        factors.add(PositionPrior {
-            keys: [x(i)],
-            z: truth[i].pose.translation,
-            noise: NoiseModel::isotropic(3, 0.01).unwrap(),
-        });
+        factors.add(
+            PositionPriorSE3::new(x(i), truth[i].pose.translation, NoiseModel::isotropic(3, 0.01).unwrap()).unwrap(),
+        );
     }
     let mut opt = Optimizer::new(&factors, &values, &[], SolverOptions::default()).unwrap();
     let summary = opt.run().unwrap().clone();

@@ -1,0 +1,103 @@
+//! Position prior on an SE(3) pose (GTSAM's `GPSFactor` for a `Pose3`): a GPS fix, a total
+//! station or a motion-capture marker measuring where a body's origin is.
+//!
+//! Residual (3, metres): `r = p − z`, with `T = (R, p)` the pose `T_world_body` and `z` the
+//! measured position of the body origin in the world frame. Jacobian for the right perturbation
+//! `T ← T · Exp([ω; v])`, which moves the origin by `R v` to first order and leaves it unmoved by
+//! `ω`: `∂r/∂[ω; v] = [0, R]`. The noise model is the covariance of the fix (m², world axes).
+
+use nalgebra::{DMatrixViewMut, Vector3};
+use rigcal_engine::factor::variable_as;
+use rigcal_engine::{Factor, FactorError, Key, NoiseModel, RobustKernel, Variable, SE3};
+use serde::{Deserialize, Serialize};
+
+/// `p − z`; see the module documentation.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct PositionPriorSE3 {
+    keys: [Key; 1],
+    /// The measured position `z` (metres, world frame).
+    pub measured: Vector3<f64>,
+    noise: NoiseModel,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    robust: Option<RobustKernel>,
+}
+
+impl PositionPriorSE3 {
+    /// A position prior on `key` (an SE(3) pose); `noise` must be 3-dimensional.
+    pub fn new(key: Key, measured: Vector3<f64>, noise: NoiseModel) -> Result<Self, String> {
+        if noise.dim() != 3 {
+            return Err(format!("a position prior needs a 3-dimensional noise model, got {}", noise.dim()));
+        }
+        if !measured.iter().all(|v| v.is_finite()) {
+            return Err(format!("the measured position is not finite: {measured:?}"));
+        }
+        Ok(Self { keys: [key], measured, noise, robust: None })
+    }
+    /// The same factor with a robust kernel (GPS outliers).
+    pub fn with_robust(mut self, kernel: RobustKernel) -> Self {
+        self.robust = Some(kernel);
+        self
+    }
+}
+
+#[typetag::serde]
+impl Factor for PositionPriorSE3 {
+    fn keys(&self) -> &[Key] {
+        &self.keys
+    }
+    fn residual_dim(&self) -> usize {
+        3
+    }
+    fn noise_model(&self) -> &NoiseModel {
+        &self.noise
+    }
+    fn robust_kernel(&self) -> Option<&RobustKernel> {
+        self.robust.as_ref()
+    }
+    fn evaluate(
+        &self,
+        vars: &[&dyn Variable],
+        residual: &mut [f64],
+        jacobian: Option<DMatrixViewMut<'_, f64>>,
+    ) -> Result<(), FactorError> {
+        let t = variable_as::<SE3>(vars, 0)?;
+        residual.copy_from_slice((t.translation - self.measured).as_slice());
+        if let Some(mut j) = jacobian {
+            j.fill(0.0);
+            j.fixed_view_mut::<3, 3>(0, 3).copy_from(&t.rotation.matrix());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector6;
+    use rand::{rngs::StdRng, Rng, SeedableRng};
+    use rigcal_engine::numeric::check_jacobians;
+
+    #[test]
+    fn jacobian_matches_central_differences_and_residual_is_the_offset() {
+        let mut rng = StdRng::seed_from_u64(3);
+        for _ in 0..50 {
+            let xi = Vector6::from_fn(|k, _| rng.random_range(-1.0..1.0) * if k < 3 { 2.0 } else { 10.0 });
+            let t = SE3::exp(&xi);
+            let z = Vector3::from_fn(|_, _| rng.random_range(-5.0..5.0));
+            let f = PositionPriorSE3::new(Key(0), z, NoiseModel::isotropic(3, 0.5).unwrap()).unwrap();
+            check_jacobians(&f, &[&t], 1e-6, 1e-7).unwrap();
+            let mut r = [0.0; 3];
+            f.evaluate(&[&t], &mut r, None).unwrap();
+            assert!((Vector3::from(r) - (t.translation - z)).norm() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn bad_noise_dimension_and_non_finite_position_are_errors() {
+        let e = PositionPriorSE3::new(Key(0), Vector3::zeros(), NoiseModel::isotropic(6, 1.0).unwrap()).unwrap_err();
+        assert!(e.contains("3-dimensional"), "{e}");
+        let e = PositionPriorSE3::new(Key(0), Vector3::new(f64::NAN, 0.0, 0.0), NoiseModel::isotropic(3, 1.0).unwrap())
+            .unwrap_err();
+        assert!(e.contains("not finite"), "{e}");
+    }
+}
