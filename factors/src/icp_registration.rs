@@ -26,11 +26,16 @@
 //! The geometry constrains `T` through the point-to-plane information
 //! `H = Σ J̃_iᵀ J̃_i` of the final correspondences with planar targets (for both metrics: a
 //! point-to-point problem on a plane is as unconstrained as a point-to-plane one, only its
-//! nearest-neighbour pairs hide it). Rotations are put in metres first, `H' = S⁻¹ H S⁻¹` with
-//! `S = diag(L, L, L, 1, 1, 1)` and `L` the RMS distance of the scan points from the scan origin,
+//! nearest-neighbour pairs hide it). The perturbation is first moved to the scan centroid `c`
+//! (a rotation about the scan origin, when that origin is far from the points, is mostly a
+//! translation of them, and would look weak against the translations): `T Exp(δ)` with
+//! `δ = M δ_c`, `M = [[I, 0], [ĉ, I]]` (`C Exp(δ_c) C⁻¹ = Exp(Ad(C) δ_c)` for `C = (I, c)`), so
+//! `H_c = Mᵀ H M`. Rotations are then put in metres, `H' = S⁻¹ H_c S⁻¹` with
+//! `S = diag(L, L, L, 1, 1, 1)` and `L` the RMS distance of the scan points from their centroid,
 //! so that eigenvalues compare. Every eigenvector of `H'` whose eigenvalue is below
 //! `degeneracy_ratio · λ_max` is a weak direction, and the registration fails with
-//! [`IcpError::Degenerate`] listing them (mapped back to `[ω; v]`, unit length): a single plane
+//! [`IcpError::Degenerate`] listing them (mapped back to `[ω; v]` at the scan origin through
+//! `S⁻¹` and `M`, unit length): a single plane
 //! gives three (rotation about its normal, two in-plane translations), a corridor (two parallel
 //! walls and a floor) one (translation along it).
 
@@ -413,8 +418,13 @@ impl<'m> IcpRegistration<'m> {
             .evaluate(&[pose as &dyn rigcal_engine::Variable], &mut res, Some(jac.as_view_mut()))
             .map_err(|e| IcpError::Engine(e.to_string()))?;
         let h = jac.tr_mul(&jac) / (o.sigma * o.sigma);
-        let l = (self.scan.iter().map(|p| p.norm_squared()).sum::<f64>() / self.scan.len() as f64).sqrt().max(1e-9);
-        let mut hs = Matrix6::from_iterator(h.iter().copied());
+        let n = self.scan.len().max(1) as f64;
+        let c: Vector3<f64> = self.scan.iter().sum::<Vector3<f64>>() / n;
+        let l = (self.scan.iter().map(|p| (p - c).norm_squared()).sum::<f64>() / n).sqrt().max(1e-9);
+        // δ = M δ_c: the perturbation about the centroid.
+        let mut m_c = Matrix6::identity();
+        m_c.fixed_view_mut::<3, 3>(3, 0).copy_from(&c.cross_matrix());
+        let mut hs = m_c.transpose() * Matrix6::from_iterator(h.iter().copied()) * m_c;
         for i in 0..6 {
             for j in 0..6 {
                 let si = if i < 3 { l } else { 1.0 };
@@ -435,7 +445,7 @@ impl<'m> IcpRegistration<'m> {
                 for k in 0..3 {
                     d[k] /= l;
                 }
-                let d = d.normalize();
+                let d = (m_c * d).normalize();
                 // Sign convention: largest component positive.
                 let imax = d.iamax();
                 weak.push(if d[imax] < 0.0 { -d } else { d });

@@ -436,3 +436,37 @@ fn too_few_correspondences_and_empty_scans_are_errors() {
     let bad = IcpOptions { sigma: 0.0, ..IcpOptions::default() };
     assert!(matches!(register_icp(&map, &far, &SE3::identity(), &bad), Err(IcpError::InvalidOption(_))));
 }
+
+#[test]
+fn a_well_constrained_scan_far_from_its_origin_is_not_degenerate() {
+    // The room seen from a scan frame 200 m away (as a scan in a map or UTM frame is): a
+    // rotation about that far origin is mostly a translation of the points, so the degeneracy
+    // test must look at rotations about the scan's centroid, not about its origin.
+    let mut rng = StdRng::seed_from_u64(43);
+    let scene = room();
+    let map_pts = sample(&mut rng, &scene, 20000);
+    let viewpoint = Vector3::new(4.0, 3.0, 1.5);
+    let map = PointCloudMap::new(&map_pts, &MapOptions { viewpoint, ..MapOptions::default() }).unwrap();
+    let truth = SE3::exp(&Vector6::new(0.01, -0.02, 0.3, -200.0, 40.0, 1.0));
+    let scan = scan_of(&mut rng, &scene, 4000, &truth, 0.005, 0.0);
+    let options = IcpOptions {
+        sigma: 0.01,
+        max_correspondence_distance: 0.3,
+        final_correspondence_distance: 0.1,
+        ..IcpOptions::default()
+    };
+    let res = register_icp(&map, &scan, &truth.compose(&random_pose(&mut rng, 0.002, 0.02)), &options)
+        .unwrap_or_else(|e| panic!("flagged or failed: {e}"));
+    // The error where the points are (at the origin it is the rotation error × 200 m).
+    let centroid = scan.iter().sum::<Vector3<f64>>() / scan.len() as f64;
+    let (dr, _) = pose_error(&truth, &res.pose);
+    let dt = (res.pose.act(&centroid) - truth.act(&centroid)).norm();
+    assert!(dr < 5e-4 && dt < 5e-3, "error {dr:.2e} rad, {dt:.2e} m at the centroid");
+    // The same room seen from a scan frame at its middle gives the same (scaled) eigenvalues.
+    let near = SE3::exp(&Vector6::new(0.01, -0.02, 0.3, 4.0, 3.0, 1.0));
+    let scan_near = scan_of(&mut rng, &scene, 4000, &near, 0.005, 0.0);
+    let res_near = register_icp(&map, &scan_near, &near, &options).unwrap();
+    let ratio = |e: &Vector6<f64>| e[0] / e[5];
+    let (far, close) = (ratio(&res.information_eigenvalues), ratio(&res_near.information_eigenvalues));
+    assert!(far > 0.3 * close && far < 3.0 * close, "λ_min / λ_max {far:.2e} far, {close:.2e} near");
+}
