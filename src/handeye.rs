@@ -2,12 +2,11 @@
 //! TOML config), with progress and a summary.
 
 use super::InputError;
-use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use rigcal::calibrate::pipeline::{calibrate_trajectories, Mode, PipelineError, PipelineSettings, TimeOffsetMode};
 use rigcal::calibration_output::{write_files_atomically, CalibrationOutput};
 use rigcal_sensors::trajectory::{read_trajectory, TrajectoryFormat};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// The command's arguments.
@@ -26,6 +25,42 @@ pub struct Args {
 
 fn input(message: String) -> anyhow::Error {
     anyhow::Error::new(InputError(message.into()))
+}
+
+/// Fails early, before a long run, when the output folder `folder` cannot be created or
+/// written to (a path component is a file, a read-only folder): an input error naming it.
+/// Nothing is created; a probe file in the nearest existing folder is removed at once.
+pub(crate) fn check_output_folder(folder: &Path) -> anyhow::Result<()> {
+    let mut existing = folder;
+    loop {
+        match std::fs::metadata(existing) {
+            Ok(m) if m.is_dir() => break,
+            Ok(_) => {
+                return Err(input(format!(
+                    "output folder {}: cannot be created, {} is not a folder",
+                    folder.display(),
+                    existing.display()
+                )))
+            }
+            Err(_) => match existing.parent() {
+                Some(p) if !p.as_os_str().is_empty() => existing = p,
+                _ => {
+                    existing = Path::new(".");
+                    break;
+                }
+            },
+        }
+    }
+    let probe = existing.join(format!(".rigcal-write-probe-{}", std::process::id()));
+    match std::fs::File::create(&probe) {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => {
+            Err(input(format!("output folder {}: cannot write into {}: {e}", folder.display(), existing.display())))
+        }
+    }
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -51,6 +86,17 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "sliding-window" => Mode::SlidingWindow,
         m => return Err(input(format!("--mode: expected two-stage, joint or sliding-window, got `{m}`"))),
     };
+    let folder = match a.out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = a
+        .out
+        .file_name()
+        .and_then(|n| n.to_str())
+        .ok_or_else(|| input(format!("--out {}: expected a file name", a.out.display())))?
+        .to_string();
+    check_output_folder(&folder)?;
     let lidar = read_trajectory(&a.lidar, a.format).map_err(InputError::from)?;
     let camera = read_trajectory(&a.camera, a.format).map_err(InputError::from)?;
     let settings =
@@ -72,18 +118,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         e => anyhow::Error::new(e).context("calibration failed"),
     })?;
     let output = CalibrationOutput::new(vec![result.to_output(&a.lidar_frame, &a.camera_frame)])?;
-    let folder = match a.out.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = a
-        .out
-        .file_name()
-        .and_then(|n| n.to_str())
-        .ok_or_else(|| input(format!("--out {}: expected a file name", a.out.display())))?
-        .to_string();
     write_files_atomically(&folder, &[(name, output.to_json()?.into_bytes())])
-        .with_context(|| format!("writing {}", a.out.display()))?;
+        .map_err(|e| input(format!("output folder {}: writing {}: {e}", folder.display(), a.out.display())))?;
 
     print!("{}", rigcal::calibrate::config_run::summary(&a.lidar_frame, &a.camera_frame, &result));
     println!("wrote {}", a.out.display());
@@ -94,6 +130,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 pub fn run_config_command(config: &std::path::Path, out: Option<PathBuf>) -> anyhow::Result<()> {
     let loaded = rigcal::config::load_config(config).map_err(|e| anyhow::Error::new(InputError(Box::new(e))))?;
     let folder = out.unwrap_or_else(|| loaded.output_folder());
+    check_output_folder(&folder)?;
     let bar = ProgressBar::new_spinner();
     bar.set_style(
         ProgressStyle::with_template("{spinner} [{elapsed}] {msg}")
@@ -111,8 +148,9 @@ pub fn run_config_command(config: &std::path::Path, out: Option<PathBuf>) -> any
             anyhow::Error::new(e).context("calibration failed")
         }
     })?;
-    let written =
-        run.write(&loaded, &folder).with_context(|| format!("writing the results to {}", folder.display()))?;
+    let written = run
+        .write(&loaded, &folder)
+        .map_err(|e| input(format!("output folder {}: writing the results: {e}", folder.display())))?;
     for p in &run.pairs {
         print!("{}", rigcal::calibrate::config_run::summary(&p.reference, &p.target, &p.result));
         if let Some(t) = &p.truth {

@@ -7,7 +7,8 @@
 //! `ϱ < 0.25` halves it; the step is accepted when `ϱ > 0`. If `H` is singular, the
 //! Gauss-Newton step is computed with the smallest damping `μ D` (`μ = 1e-12, 1e-10, ...`)
 //! that makes it positive definite. The run stops with [`Termination::DampingLimit`] when
-//! `Δ` collapses below `1e-12 (1 + ‖x‖)`.
+//! `Δ` collapses below `1e-12 (1 + ‖x‖)`. A trial point where a residual or Jacobian is not
+//! finite is rejected (and `Δ` halved) like a step that raised the cost.
 
 use super::{dot, max_abs, norm, Optimizer, Termination};
 use crate::error::EngineError;
@@ -36,9 +37,10 @@ pub(super) fn run(opt: &mut Optimizer<'_>, initial_cost: f64) -> Result<(Termina
         }
         // Gauss-Newton step (minimally regularized if needed).
         let mut mu = 0.0;
-        while opt.factorize_damped(mu).is_err() {
+        while let Err(c) = opt.factorize_damped(mu) {
             mu = if mu == 0.0 { 1e-12 } else { mu * 100.0 };
             if mu > opt.options.max_damping {
+                opt.record_singular(c);
                 return Ok((Termination::SingularSystem, cost));
             }
         }
@@ -92,17 +94,26 @@ pub(super) fn run(opt: &mut Optimizer<'_>, initial_cost: f64) -> Result<(Termina
                 radius = 0.5 * radius.min(step_norm);
             }
             if new_cost.is_finite() && predicted > 0.0 && ratio > 0.0 {
-                opt.accept_candidate();
-                opt.record(new_cost, radius, step_norm, tries);
                 let decrease = (cost - new_cost) / cost.max(f64::MIN_POSITIVE);
-                if new_cost <= opt.options.absolute_cost_tolerance {
-                    return Ok((Termination::CostTolerance, new_cost));
+                let stop = if new_cost <= opt.options.absolute_cost_tolerance {
+                    Some(Termination::CostTolerance)
+                } else if decrease < opt.options.function_tolerance {
+                    Some(Termination::FunctionTolerance)
+                } else {
+                    None
+                };
+                if let Some(t) = stop {
+                    opt.accept_candidate();
+                    opt.record(new_cost, radius, step_norm, tries);
+                    return Ok((t, new_cost));
                 }
-                if decrease < opt.options.function_tolerance {
-                    return Ok((Termination::FunctionTolerance, new_cost));
+                if let Some(next) = opt.accept_candidate_and_linearize() {
+                    opt.record(new_cost, radius, step_norm, tries);
+                    cost = next;
+                    break;
                 }
-                cost = opt.linearize();
-                break;
+                // Not finite at the trial point: rejected, the trust region shrinks.
+                radius = 0.5 * radius.min(step_norm);
             }
             if radius < 1e-12 * (1.0 + xnorm) {
                 return Ok((Termination::DampingLimit, cost));

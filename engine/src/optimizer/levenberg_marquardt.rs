@@ -5,7 +5,11 @@
 //! `L(0) − L(δ) = −gᵀδ − ½ δᵀHδ = ½ δᵀ(μ D δ − g)`.
 //! Accept if `ϱ > 0` and the cost is finite: `μ ← μ · max(1/3, 1 − (2ϱ − 1)³)`, `ν ← 2`;
 //! otherwise (or when `H + μD` is not positive definite) `μ ← μ ν`, `ν ← 2ν` and try again
-//! without relinearizing. Stops as described in [`super`].
+//! without relinearizing. A trial point where a residual or a Jacobian is not finite (or a step
+//! that is not finite) is rejected in the same way: the run goes on from the last good point
+//! with more damping. If `H + μD` cannot be factorized up to `max_damping`, the run ends with
+//! [`Termination::DampingLimit`] and the variables of the failing column in
+//! [`super::Summary::singular_variables`]. Stops as described in [`super`].
 
 use super::{dot, max_abs, norm, Optimizer, Termination};
 use crate::error::EngineError;
@@ -31,16 +35,22 @@ pub(super) fn run(opt: &mut Optimizer<'_>, initial_cost: f64) -> Result<(Termina
             return Ok((Termination::GradientTolerance, cost));
         }
         let mut tries = 0;
+        let mut failed_column: Option<usize> = None;
         loop {
             tries += 1;
             if mu > opt.options.max_damping {
+                if let Some(c) = failed_column {
+                    opt.record_singular(c);
+                }
                 return Ok((Termination::DampingLimit, cost));
             }
-            if opt.factorize_damped(mu).is_err() {
+            if let Err(c) = opt.factorize_damped(mu) {
+                failed_column = Some(c);
                 mu *= nu;
                 nu *= 2.0;
                 continue;
             }
+            failed_column = None;
             opt.solve_step(&mut delta);
             let step = norm(&delta);
             if step <= opt.options.step_tolerance * (1.0 + opt.parameter_norm()) {
@@ -54,19 +64,37 @@ pub(super) fn run(opt: &mut Optimizer<'_>, initial_cost: f64) -> Result<(Termina
             let new_cost = opt.cost_at_step(&delta);
             let ratio = (cost - new_cost) / predicted;
             if new_cost.is_finite() && predicted > 0.0 && ratio > 0.0 {
-                opt.accept_candidate();
                 let decrease = (cost - new_cost) / cost.max(f64::MIN_POSITIVE);
+                let stop = if new_cost <= opt.options.absolute_cost_tolerance {
+                    Some(Termination::CostTolerance)
+                } else if decrease < opt.options.function_tolerance {
+                    Some(Termination::FunctionTolerance)
+                } else {
+                    None
+                };
+                let next_cost = match stop {
+                    Some(_) => {
+                        opt.accept_candidate();
+                        new_cost
+                    }
+                    None => match opt.accept_candidate_and_linearize() {
+                        Some(c) => c,
+                        None => {
+                            // Not finite there: rejected, as a step that raised the cost.
+                            mu *= nu;
+                            nu *= 2.0;
+                            continue;
+                        }
+                    },
+                };
                 mu *= opt.options.min_damping_decrease.max(1.0 - (2.0 * ratio - 1.0).powi(3));
                 mu = mu.max(1e-16);
                 nu = 2.0;
                 opt.record(new_cost, mu, step, tries);
-                if new_cost <= opt.options.absolute_cost_tolerance {
-                    return Ok((Termination::CostTolerance, new_cost));
+                if let Some(t) = stop {
+                    return Ok((t, new_cost));
                 }
-                if decrease < opt.options.function_tolerance {
-                    return Ok((Termination::FunctionTolerance, new_cost));
-                }
-                cost = opt.linearize();
+                cost = next_cost;
                 break;
             }
             mu *= nu;

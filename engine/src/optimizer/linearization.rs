@@ -215,6 +215,18 @@ impl Linearization {
         }
     }
 
+    /// Columns whose diagonal of the undamped `H` is zero (or below `1e-14` of the largest):
+    /// no factor constrains them.
+    pub fn unconstrained_columns(&self) -> Vec<usize> {
+        let largest = self.diag_undamped.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+        self.diag_undamped
+            .iter()
+            .enumerate()
+            .filter(|(_, d)| d.is_nan() || **d <= 1e-14 * largest)
+            .map(|(i, _)| i)
+            .collect()
+    }
+
     /// The first factor whose last linearization was not finite.
     pub fn first_non_finite(&self) -> Option<usize> {
         self.work.iter().position(|w| !w.cost.is_finite())

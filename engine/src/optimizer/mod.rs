@@ -143,6 +143,29 @@ pub enum Termination {
 }
 
 impl Termination {
+    /// One sentence saying which criterion ended the run.
+    pub fn description(self) -> &'static str {
+        match self {
+            Termination::FunctionTolerance => "the relative cost decrease fell below function_tolerance",
+            Termination::GradientTolerance => "the gradient fell below gradient_tolerance",
+            Termination::StepTolerance => "the step fell below step_tolerance",
+            Termination::CostTolerance => "the cost fell below absolute_cost_tolerance",
+            Termination::MaxIterations => "the iteration limit (max_iterations) was reached",
+            Termination::DampingLimit => "no step lowered the cost up to the damping / trust-region limit",
+            Termination::CostIncreased => "the undamped Gauss-Newton step raised the cost (not taken)",
+            Termination::SingularSystem => "the normal equations were singular",
+            Termination::Interrupted => "the run was interrupted",
+        }
+    }
+}
+
+impl std::fmt::Display for Termination {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.description())
+    }
+}
+
+impl Termination {
     /// `true` for the criteria that mean "converged".
     pub fn converged(self) -> bool {
         matches!(
@@ -223,6 +246,14 @@ pub struct Summary {
     pub total_seconds: f64,
     /// Per-iteration log (if requested).
     pub log: Vec<IterationRecord>,
+    /// Trial steps rejected because a residual or Jacobian was not finite there (the run went
+    /// on from the last good point with more damping / a smaller trust region).
+    #[serde(default)]
+    pub non_finite_steps: usize,
+    /// When the normal equations could not be factorized (singular / indefinite even with
+    /// the largest damping): the variables whose columns failed, as far as they were located.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub singular_variables: Vec<Key>,
 }
 
 /// A prepared problem: structure, symbolic factorization and buffers, built once.
@@ -386,6 +417,8 @@ impl<'g> Optimizer<'g> {
             solve_seconds: 0.0,
             total_seconds: 0.0,
             log: Vec::new(),
+            non_finite_steps: 0,
+            singular_variables: Vec::new(),
         };
         let candidate = vars.clone();
         Ok(Self {
@@ -434,6 +467,8 @@ impl<'g> Optimizer<'g> {
         (s.iterations, s.linear_solves) = (0, 0);
         (s.linearize_seconds, s.evaluate_seconds, s.factorize_seconds, s.solve_seconds) = (0.0, 0.0, 0.0, 0.0);
         s.log.clear();
+        s.non_finite_steps = 0;
+        s.singular_variables.clear();
         let setup = std::time::Duration::from_secs_f64(s.setup_seconds);
         self.started = Instant::now().checked_sub(setup).unwrap_or_else(Instant::now);
         // The first linearization also gives the initial cost: no separate evaluation.
@@ -517,8 +552,13 @@ impl<'g> Optimizer<'g> {
         cost
     }
 
-    /// Cost at `x ⊕ δ` (into the candidate buffer); `+∞` if not finite or undefined.
+    /// Cost at `x ⊕ δ` (into the candidate buffer); `+∞` if not finite or undefined, or if
+    /// `δ` itself is not finite (an ill-conditioned factorization).
     fn cost_at_step(&mut self, delta: &[f64]) -> f64 {
+        if delta.iter().any(|d| !d.is_finite()) {
+            self.summary.non_finite_steps += 1;
+            return f64::INFINITY;
+        }
         let t = Instant::now();
         for (i, (c, x)) in self.candidate.iter_mut().zip(&self.vars).enumerate() {
             c.assign(x.as_ref());
@@ -538,6 +578,7 @@ impl<'g> Optimizer<'g> {
         if total.is_finite() {
             total
         } else {
+            self.summary.non_finite_steps += 1;
             f64::INFINITY
         }
     }
@@ -545,6 +586,34 @@ impl<'g> Optimizer<'g> {
     /// Makes the last candidate the current point.
     fn accept_candidate(&mut self) {
         std::mem::swap(&mut self.vars, &mut self.candidate);
+    }
+
+    /// Makes the last candidate the current point and linearizes there; returns the cost.
+    /// If a residual or Jacobian is not finite at the candidate (a factor whose derivative is
+    /// undefined there, although its cost was finite) the step is taken back: the previous
+    /// point and its linearization are restored, the step is counted in
+    /// [`Summary::non_finite_steps`] and `None` is returned (the caller rejects the step).
+    fn accept_candidate_and_linearize(&mut self) -> Option<f64> {
+        std::mem::swap(&mut self.vars, &mut self.candidate);
+        let cost = self.linearize();
+        if cost.is_finite() {
+            return Some(cost);
+        }
+        std::mem::swap(&mut self.vars, &mut self.candidate);
+        self.linearize();
+        self.summary.non_finite_steps += 1;
+        None
+    }
+
+    /// Records the variables of a failed factorization (see [`Summary::singular_variables`]):
+    /// those with a column that no factor constrains (a zero diagonal of `H`), or else the
+    /// variable of the column where the factorization failed (the pivot a sparse supernodal
+    /// factorization reports can lie past the deficient column, so the diagonal is looked at
+    /// first).
+    fn record_singular(&mut self, column: usize) {
+        let unconstrained = self.lin.unconstrained_columns();
+        let columns = if unconstrained.is_empty() { vec![column] } else { unconstrained };
+        self.summary.singular_variables = self.keys_of_columns(&columns);
     }
 
     /// Factorizes `H + μ diag(D)` (μ = 0: `H`), with `D = clamp(diag H, min_diagonal, 1e32)`.
