@@ -129,27 +129,41 @@ enum Command {
         #[arg(long)]
         duration: Option<f64>,
     },
-    /// Check a calibration by eye and by number on a KITTI object frame: writes overlay.png
-    /// (LiDAR points coloured by depth over the greyed image) and colored_cloud.ply (the
-    /// visible points with the image's colours) into DIR, all-or-nothing, and prints the
-    /// edge-alignment score (larger is better). --perturb-deg / --perturb-m rotate / shift the
-    /// extrinsic about / along the camera axis (1,1,1)/√3 to show what a miscalibration does.
+    /// Check a calibration by eye and by number on a KITTI object frame (--kitti DIR) or on an
+    /// image of a rigcal recording (--config C.toml: the first pair's bag, with the scan nearest
+    /// in time, deskewed through the LiDAR trajectory): writes overlay.png (LiDAR points coloured
+    /// by depth over the greyed image) and colored_cloud.ply (the visible points with the
+    /// image's colours) into DIR, all-or-nothing, and prints the edge-alignment score (larger is
+    /// better). --perturb-deg / --perturb-m rotate / shift the extrinsic about / along the
+    /// camera axis (1,1,1)/√3 to show what a miscalibration does.
     Overlay {
         /// KITTI object folder (velodyne/, calib/, image_2/).
+        #[arg(long, conflicts_with = "config", required_unless_present = "config")]
+        kitti: Option<PathBuf>,
+        /// A rigcal calibration config (its first pair; the sensors' bag has the images and
+        /// scans).
         #[arg(long)]
-        kitti: PathBuf,
-        /// Frame number (NNNNNN).
+        config: Option<PathBuf>,
+        /// Frame number: KITTI NNNNNN, or the image index in the recording.
         #[arg(long)]
         frame: usize,
+        /// With --config: `calibrated` (calibration.json from --calibration or the config's
+        /// output folder) or `truth` (the pair's truth file).
+        #[arg(long, default_value = "calibrated")]
+        extrinsic: String,
+        /// With --config --extrinsic calibrated: the calibration.json to use.
+        #[arg(long)]
+        calibration: Option<PathBuf>,
         /// Rotation perturbation, degrees.
         #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
         perturb_deg: f64,
         /// Translation perturbation, metres.
         #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
         perturb_m: f64,
-        /// Output folder.
+        /// Output folder (required with --kitti; with --config the default is the config's
+        /// output folder + /overlay).
         #[arg(long)]
-        out: PathBuf,
+        out: Option<PathBuf>,
     },
     /// Show what a recording or data file holds: a bag's topics, types, counts, rates and time
     /// range (like `ros2 bag info`), a point cloud's fields and size, or a trajectory's poses,
@@ -218,8 +232,17 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             camera_frame,
             out,
         }),
-        Command::Overlay { kitti, frame, perturb_deg, perturb_m, out } => {
-            overlay_command::run(overlay_command::Args { kitti, frame, perturb_deg, perturb_m, out })
+        Command::Overlay { kitti, config, frame, extrinsic, calibration, perturb_deg, perturb_m, out } => {
+            overlay_command::run(overlay_command::Args {
+                kitti,
+                config,
+                frame,
+                extrinsic,
+                calibration,
+                perturb_deg,
+                perturb_m,
+                out,
+            })
         }
         Command::Inspect { file, json } => {
             let report = rigcal::inspect::inspect_path(&file).map_err(InputError::from)?;
@@ -318,10 +341,21 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     );
                 }
                 println!(
-                    "termination: {:?} ({})",
+                    "termination: {:?} ({}: {})",
                     s.termination,
-                    if s.converged { "converged" } else { "NOT converged" }
+                    if s.converged { "converged" } else { "NOT converged" },
+                    s.termination.description()
                 );
+                if s.non_finite_steps > 0 {
+                    println!(
+                        "note: {} trial steps were rejected because a residual or Jacobian was not finite there",
+                        s.non_finite_steps
+                    );
+                }
+                if !s.singular_variables.is_empty() {
+                    let keys: Vec<String> = s.singular_variables.iter().map(|k| k.to_string()).collect();
+                    println!("warning: the normal equations were singular at variable(s) {}", keys.join(", "));
+                }
                 println!(
                     "linear solver {}: {} of {} unknowns factorized ({} landmark blocks eliminated)",
                     s.linear_solver, s.factorized_dimension, s.dimension, s.eliminated_blocks

@@ -2,10 +2,15 @@
 //! projection overlay (`overlay.png`), the coloured point cloud (`colored_cloud.ply`) and the
 //! edge-alignment score of one KITTI object frame, optionally with a deliberately perturbed
 //! extrinsic to see what a miscalibration looks like.
+//!
+//! `rigcal overlay --config C.toml --frame N [--extrinsic calibrated|truth] [--calibration
+//! FILE] [--perturb-deg D] [--perturb-m M] [--out DIR]`: the same on image `N` of a rigcal
+//! recording (the first `[[calibrate]]` pair; the bag its sensors read holds the images, the
+//! camera info and the scans: [`rigcal::visualize::recording`]), with the calibrated extrinsic
+//! (`calibration.json` of the config's output folder, or `--calibration`) or the pair's truth.
 
 use super::InputError;
 use anyhow::Context;
-use nalgebra::{Vector3, Vector6};
 use rigcal::output::StagedFiles;
 use rigcal::visualize::{
     colored_cloud, edge_alignment_score, encode_png, lidar_edge_points, render_overlay, ColoredCloudOptions,
@@ -20,42 +25,176 @@ use std::time::Instant;
 /// The command's arguments.
 pub struct Args {
     /// KITTI object folder (with velodyne/, calib/, image_2/).
-    pub kitti: PathBuf,
-    /// Frame number.
+    pub kitti: Option<PathBuf>,
+    /// A rigcal calibration config (instead of `kitti`).
+    pub config: Option<PathBuf>,
+    /// Frame number (KITTI) or image index (recording).
     pub frame: usize,
+    /// `calibrated` or `truth` (with `config`).
+    pub extrinsic: String,
+    /// The calibration.json to use (with `config`).
+    pub calibration: Option<PathBuf>,
     /// Rotation perturbation, degrees, about the camera axis `(1, 1, 1)/√3`.
     pub perturb_deg: f64,
     /// Translation perturbation, metres, along the camera axis `(1, 1, 1)/√3`.
     pub perturb_m: f64,
     /// Output folder.
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
 }
 
 /// `T_lidar_camera · Exp([ω; v])` with `ω`, `v` along `(1, 1, 1)/√3` of lengths `deg`
 /// (converted to radians) and `m`.
 pub fn perturb(t_lidar_camera: &SE3, deg: f64, m: f64) -> SE3 {
-    let axis = Vector3::new(1.0, 1.0, 1.0).normalize();
-    let w = axis * deg.to_radians();
-    let v = axis * m;
-    t_lidar_camera.compose(&SE3::exp(&Vector6::new(w.x, w.y, w.z, v.x, v.y, v.z)))
+    rigcal::visualize::recording::perturb(t_lidar_camera, deg, m)
 }
 
 fn input_error(e: impl std::error::Error + Send + Sync + 'static) -> anyhow::Error {
     anyhow::Error::new(InputError(Box::new(e)))
 }
 
+fn invalid(message: String) -> anyhow::Error {
+    input_error(std::io::Error::new(std::io::ErrorKind::InvalidInput, message))
+}
+
 /// Runs the command.
 pub fn run(args: Args) -> anyhow::Result<()> {
     for (name, value) in [("--perturb-deg", args.perturb_deg), ("--perturb-m", args.perturb_m)] {
         if !value.is_finite() {
-            return Err(input_error(std::io::Error::new(
-                std::io::ErrorKind::InvalidInput,
-                format!("{name} must be a finite number, got {value}"),
-            )));
+            return Err(invalid(format!("{name} must be a finite number, got {value}")));
         }
     }
+    match (&args.kitti, &args.config) {
+        (Some(kitti), None) => {
+            let out = args.out.clone().ok_or_else(|| invalid("--out DIR is required with --kitti".into()))?;
+            run_kitti(kitti, &out, &args)
+        }
+        (None, Some(config)) => run_recording(config, &args),
+        _ => Err(invalid("give one of --kitti DIR or --config C.toml".into())),
+    }
+}
+
+/// The extrinsic and time offset of a `calibration.json` for `parent → child`.
+fn read_calibration(path: &Path, parent: &str, child: &str) -> anyhow::Result<(SE3, f64)> {
+    let text = std::fs::read_to_string(path).map_err(|e| {
+        invalid(format!(
+            "{}: {e} (run `rigcal calibrate` first, give --calibration FILE, or use --extrinsic truth)",
+            path.display()
+        ))
+    })?;
+    let out: rigcal::calibration_output::CalibrationOutput = serde_json::from_str(&text)
+        .map_err(|e| invalid(format!("{}: {e} (expected rigcal's calibration.json)", path.display())))?;
+    let e = out
+        .extrinsics
+        .iter()
+        .find(|e| e.parent_frame == parent && e.child_frame == child)
+        .ok_or_else(|| invalid(format!("{}: no extrinsic {parent} → {child}", path.display())))?;
+    let x =
+        e.transform.to_se3().ok_or_else(|| invalid(format!("{}: the transform is not a rotation", path.display())))?;
+    Ok((x, e.time_offset_s.unwrap_or(0.0)))
+}
+
+/// `--config`: image `frame` of the recording of the config's first pair.
+fn run_recording(config: &Path, args: &Args) -> anyhow::Result<()> {
+    use rigcal::visualize::recording::read_validation_frame;
+    let loaded = rigcal::config::load_config(config).map_err(input_error)?;
+    let cfg = &loaded.config;
+    let pair = cfg.calibrate.first().ok_or_else(|| invalid(format!("{}: no [[calibrate]] pair", config.display())))?;
+    let sensor =
+        |name: &str| cfg.sensor(name).ok_or_else(|| invalid(format!("{}: no sensor `{name}`", config.display())));
+    let reference = sensor(&pair.reference)?;
+    let data = reference.load(&loaded.base_dir).map_err(input_error)?;
+    let lidar = data
+        .trajectory
+        .ok_or_else(|| invalid(format!("sensor `{}` has no trajectory to move the scan with", pair.reference)))?;
+    let (x, delta, what) = match args.extrinsic.as_str() {
+        "truth" => {
+            let file = pair
+                .truth
+                .as_ref()
+                .ok_or_else(|| invalid(format!("{}: the pair has no `truth` file", config.display())))?;
+            let path = loaded.resolve(file);
+            let t = rigcal::calibrate::truth_check::load_truth(&path).map_err(input_error)?;
+            let x = t.lidar_camera.to_se3("T_lidar_camera").map_err(|e| invalid(e.to_string()))?;
+            (x, t.time_offset_s, format!("the truth ({})", path.display()))
+        }
+        "calibrated" => {
+            let path = args.calibration.clone().unwrap_or_else(|| loaded.output_folder().join("calibration.json"));
+            let (x, d) = read_calibration(&path, &pair.reference, &pair.target)?;
+            (x, d, format!("the calibration ({})", path.display()))
+        }
+        other => return Err(invalid(format!("--extrinsic must be `calibrated` or `truth`, got `{other}`"))),
+    };
+    let mut bags = Vec::new();
+    for name in [&pair.target, &pair.reference] {
+        let value = serde_json::to_value(sensor(name)?).unwrap_or_default();
+        if let Some(b) = value.pointer("/trajectory/bag").and_then(|b| b.as_str()) {
+            bags.push(loaded.resolve(Path::new(b)));
+        }
+    }
+    let bag = bags
+        .first()
+        .ok_or_else(|| invalid(format!("{}: the pair's sensors are not read from a bag", config.display())))?;
+    let frame = read_validation_frame(bag, &lidar, delta, Some(args.frame)).map_err(input_error)?;
+    let used = perturb(&x, args.perturb_deg, args.perturb_m);
+    let perturbed = args.perturb_deg != 0.0 || args.perturb_m != 0.0;
+    let v = frame.validate(&used).context("rendering the validation frame")?;
+    let out = args.out.clone().unwrap_or_else(|| loaded.output_folder().join("overlay"));
+    let mut staged = StagedFiles::new(&out).with_context(|| format!("creating {}", out.display()))?;
+    staged.write("overlay.png", &v.overlay_png).with_context(|| format!("writing overlay.png in {}", out.display()))?;
+    staged
+        .write("colored_cloud.ply", &v.cloud_ply)
+        .with_context(|| format!("writing colored_cloud.ply in {}", out.display()))?;
+    let written = staged.commit().map_err(|(path, e)| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+    println!(
+        "{}: image {} of {} (camera clock {:.3} s), scan at {:.3} s (LiDAR clock){}, image {} x {}",
+        bag.display(),
+        frame.index,
+        frame.images,
+        frame.image_stamp,
+        frame.scan_stamp,
+        if frame.deskewed { ", deskewed" } else { "" },
+        frame.image.width(),
+        frame.image.height()
+    );
+    let t = used.translation;
+    let q = used.rotation.quaternion();
+    println!(
+        "T_{}_{} from {what}{}: q_xyzw [{:.6}, {:.6}, {:.6}, {:.6}] t_xyz_m [{:.4}, {:.4}, {:.4}], time offset {:.4} s",
+        pair.reference,
+        pair.target,
+        if perturbed {
+            format!(" perturbed by {} deg, {} m about / along camera (1,1,1)", args.perturb_deg, args.perturb_m)
+        } else {
+            String::new()
+        },
+        q.i,
+        q.j,
+        q.k,
+        q.w,
+        t.x,
+        t.y,
+        t.z,
+        delta
+    );
+    println!("overlay: {} points in the image, {} visible after the z-buffer", v.overlay_points.0, v.overlay_points.1);
+    println!("coloured cloud: {} points", v.cloud_points);
+    println!(
+        "edge alignment: {:.5} ({} of {} LiDAR edge points visible)",
+        v.edge.score, v.edge.used_points, v.edge.edge_points
+    );
+    if perturbed {
+        println!("edge alignment unperturbed: {:.5}", frame.edge_score(&x).context("scoring")?.score);
+    }
+    for f in written {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
+}
+
+/// `--kitti`: one KITTI object frame.
+fn run_kitti(kitti: &Path, out: &Path, args: &Args) -> anyhow::Result<()> {
     let started = Instant::now();
-    let frame = read_frame(&args.kitti, args.frame).map_err(input_error)?;
+    let frame = read_frame(kitti, args.frame).map_err(input_error)?;
     let read_s = started.elapsed().as_secs_f64();
     let truth = frame.t_lidar_camera;
     let perturbed = args.perturb_deg != 0.0 || args.perturb_m != 0.0;
@@ -74,8 +213,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     let png = encode_png(&overlay.image)?;
     let ply = write_ply_with(&cloud, PlyEncoding::BinaryLittleEndian);
-    let mut staged = StagedFiles::new(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    let folder: &Path = &args.out;
+    let mut staged = StagedFiles::new(out).with_context(|| format!("creating {}", out.display()))?;
+    let folder: &Path = out;
     staged.write("overlay.png", &png).with_context(|| format!("writing overlay.png in {}", folder.display()))?;
     staged
         .write("colored_cloud.ply", &ply)

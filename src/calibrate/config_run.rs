@@ -15,8 +15,11 @@ use super::pipeline::{
 use super::truth_check::{compare_with_truth, load_truth, TruthComparison};
 use crate::calibration_output::{write_files_atomically, CalibrationOutput, OutputError};
 use crate::config::{Algorithm, KernelKind, LoadedConfig, SolveMode};
-use rigcal_engine::{RobustKernel, SolverKind};
-use rigcal_sensors::{CalibrationProblem, SensorData, SensorError};
+use crate::visualize::plots::{self, Figure};
+use crate::visualize::recording::{perturb, read_validation_frame};
+use crate::visualize::report::{Report, ReportSection, ValidationSummary};
+use rigcal_engine::{RobustKernel, SolverKind, SE3};
+use rigcal_sensors::{CalibrationProblem, Sensor, SensorData, SensorError, Trajectory};
 use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -32,6 +35,15 @@ pub struct PairResult {
     pub result: PipelineResult,
     /// Its error against the pair's `truth` file, when the config names one.
     pub truth: Option<TruthComparison>,
+    /// The true `T_reference_target` of that file.
+    pub truth_extrinsic: Option<SE3>,
+    /// The reference trajectory used (`T_world_reference`), for the report's plots.
+    pub reference_trajectory: Trajectory,
+    /// The target trajectory used, for the report's plots.
+    pub target_trajectory: Trajectory,
+    /// The recording (bag) the pair's sensors read, where images and scans may be found for
+    /// the validation frame.
+    pub recordings: Vec<PathBuf>,
 }
 
 /// A whole config's calibration.
@@ -202,16 +214,35 @@ pub fn run_config(loaded: &LoadedConfig, progress: &mut dyn FnMut(&str, Stage)) 
                 target: pair.target.clone(),
                 error: Box::new(source),
             })?;
-        let truth = match &pair.truth {
+        let (truth, truth_extrinsic) = match &pair.truth {
             Some(file) => {
                 let path = loaded.resolve(file);
                 let t = load_truth(&path).map_err(|e| pair_err(format!("truth: {e}")))?;
-                Some(compare_with_truth(&result, &t, &path).map_err(|e| pair_err(format!("truth: {e}")))?)
+                let x = t.lidar_camera.to_se3("T_lidar_camera").ok();
+                (Some(compare_with_truth(&result, &t, &path).map_err(|e| pair_err(format!("truth: {e}")))?), x)
             }
-            None => None,
+            None => (None, None),
         };
+        let mut recordings = Vec::new();
+        for name in [&pair.target, &pair.reference] {
+            if let Some(bag) = cfg.sensor(name).and_then(sensor_bag) {
+                let bag = loaded.resolve(&bag);
+                if !recordings.contains(&bag) {
+                    recordings.push(bag);
+                }
+            }
+        }
         extrinsics.push(result.to_output(&pair.reference, &pair.target));
-        pairs.push(PairResult { reference: pair.reference.clone(), target: pair.target.clone(), result, truth });
+        pairs.push(PairResult {
+            reference: pair.reference.clone(),
+            target: pair.target.clone(),
+            result,
+            truth,
+            truth_extrinsic,
+            reference_trajectory: reference,
+            target_trajectory: target,
+            recordings,
+        });
     }
     let output = CalibrationOutput::new(extrinsics)?;
     Ok(ConfigRun { pairs, output })
@@ -237,7 +268,10 @@ impl ConfigRun {
         s
     }
 
-    /// Writes the config's output formats and `report.txt` into `folder`, all or nothing.
+    /// Writes the config's output formats, `report.txt`, `report.html` (self-contained),
+    /// `report.md`, the plots (`plot_*.svg` / `.png`) and, where the recording has images and
+    /// scans, the validation frame (`overlay.png`, `colored_cloud.ply`) into `folder`, all or
+    /// nothing. With several pairs, the files of pair `k > 0` are prefixed `pair{k}_`.
     pub fn write(&self, loaded: &LoadedConfig, folder: &std::path::Path) -> Result<Vec<PathBuf>, OutputError> {
         let mut files = Vec::new();
         for f in &loaded.config.output.formats {
@@ -245,8 +279,149 @@ impl ConfigRun {
             files.push((name.to_string(), content.into_bytes()));
         }
         files.push(("report.txt".to_string(), self.report(loaded).into_bytes()));
+        let mut sections = Vec::new();
+        for (k, p) in self.pairs.iter().enumerate() {
+            let prefix = if k == 0 { String::new() } else { format!("pair{k}_") };
+            let (figures, plot_errors) = pair_figures(p);
+            for (stem, f) in &figures {
+                files.push((format!("{prefix}{stem}.svg"), f.svg.clone().into_bytes()));
+                files.push((format!("{prefix}{stem}.png"), f.png.clone()));
+            }
+            let validation = validation_frame(p, &prefix).map(|(summary, ply)| {
+                files.push((summary.overlay_file.clone(), summary.overlay_png.clone()));
+                files.push((summary.cloud_file.clone(), ply));
+                summary
+            });
+            let figures = figures.into_iter().map(|(stem, f)| (format!("{prefix}{stem}"), f)).collect();
+            sections.push(ReportSection {
+                reference: &p.reference,
+                target: &p.target,
+                result: &p.result,
+                truth: p.truth.as_ref(),
+                figures,
+                validation,
+                notes: plot_errors,
+            });
+        }
+        let written = std::fs::read_to_string(&loaded.path).unwrap_or_default();
+        let resolved = toml::to_string(&loaded.config).unwrap_or_default();
+        let settings = if resolved.is_empty() {
+            written
+        } else {
+            format!(
+                "# {} as written:\n{written}\n# the settings as rigcal read them (defaults filled in):\n{resolved}",
+                loaded.path.display()
+            )
+        };
+        let report = Report {
+            config_path: loaded.path.display().to_string(),
+            description: loaded.config.description.clone(),
+            settings,
+            sections,
+        };
+        files.push(("report.html".to_string(), report.html().into_bytes()));
+        files.push(("report.md".to_string(), report.markdown().into_bytes()));
         write_files_atomically(folder, &files)
     }
+}
+
+/// The bag a sensor's trajectory is read from (its settings' `bag`), if any.
+fn sensor_bag(sensor: &dyn Sensor) -> Option<PathBuf> {
+    fn find(v: &serde_json::Value) -> Option<PathBuf> {
+        match v {
+            serde_json::Value::Object(m) => {
+                if let Some(serde_json::Value::String(s)) = m.get("bag") {
+                    return Some(PathBuf::from(s));
+                }
+                m.values().find_map(find)
+            }
+            serde_json::Value::Array(a) => a.iter().find_map(find),
+            _ => None,
+        }
+    }
+    find(&serde_json::to_value(sensor).ok()?)
+}
+
+/// The plots of one pair (file stem, figure) and the messages of those that failed.
+fn pair_figures(p: &PairResult) -> (Vec<(String, Figure)>, Vec<String>) {
+    let r = &p.result;
+    let (sr, st) = r.three_sigma();
+    let truth_error = p.truth_extrinsic.map(|x| {
+        let e = r.extrinsic.between(&x);
+        let w = e.rotation.log();
+        let v = e.translation;
+        (
+            [w.x.abs().to_degrees(), w.y.abs().to_degrees(), w.z.abs().to_degrees()],
+            [v.x.abs() * 1e3, v.y.abs() * 1e3, v.z.abs() * 1e3],
+        )
+    });
+    let mut out = Vec::new();
+    let mut errors = Vec::new();
+    let mut push = |f: Result<Figure, plots::PlotError>| match f {
+        Ok(f) => out.push((format!("plot_{}", f.name), f)),
+        Err(e) => errors.push(e.to_string()),
+    };
+    push(plots::render(&plots::TrajectoryPlot::new(&p.reference_trajectory, &p.target_trajectory, r)));
+    if !r.pair_residuals.is_empty() {
+        push(plots::render(&plots::ResidualTimePlot::new(&r.pair_residuals)));
+        push(plots::render(&plots::HistogramPlot::new(&r.pair_residuals)));
+    }
+    push(plots::render(&plots::SigmaPlot { rotation_deg: sr, translation_mm: st.map(|v| v * 1e3), truth_error }));
+    if !r.time_offset_curve.is_empty() {
+        push(plots::render(&plots::TimeOffsetPlot {
+            curve: r.time_offset_curve.clone(),
+            estimate_s: r.time_offset,
+            std_s: r.time_offset_std,
+        }));
+    }
+    push(plots::render(&plots::InformationPlot {
+        rotation: r.information_eigenvalues.0,
+        translation: r.information_eigenvalues.1,
+        threshold: r.observability_threshold,
+        weak: (r.weak.iter().filter(|w| w.rotation).count(), r.weak.iter().filter(|w| !w.rotation).count()),
+    }));
+    (out, errors)
+}
+
+/// The validation frame of one pair (the image with a scan nearest in time in its recording)
+/// and the coloured cloud's PLY, or why there is none.
+fn validation_frame(p: &PairResult, prefix: &str) -> Result<(ValidationSummary, Vec<u8>), String> {
+    if p.recordings.is_empty() {
+        return Err("the sensors are not read from a recording (bag) with images and scans".into());
+    }
+    let mut why = Vec::new();
+    for bag in &p.recordings {
+        let frame = match read_validation_frame(bag, &p.reference_trajectory, p.result.time_offset, None) {
+            Ok(f) => f,
+            Err(e) => {
+                why.push(e.to_string());
+                continue;
+            }
+        };
+        let x = p.result.extrinsic;
+        let v = frame.validate(&x).map_err(|e| e.to_string())?;
+        let truth = match p.truth_extrinsic {
+            Some(t) => Some(frame.edge_score(&t).map_err(|e| e.to_string())?.score),
+            None => None,
+        };
+        let perturbed = frame.edge_score(&perturb(&x, 2.0, 0.0)).map_err(|e| e.to_string())?.score;
+        return Ok((
+            ValidationSummary {
+                frame: (frame.index, frame.images),
+                stamps: (frame.image_stamp, frame.scan_stamp),
+                overlay_points: v.overlay_points,
+                cloud_points: v.cloud_points,
+                edge_score: v.edge.score,
+                edge_score_truth: truth,
+                edge_score_perturbed: perturbed,
+                overlay_file: format!("{prefix}overlay.png"),
+                cloud_file: format!("{prefix}colored_cloud.ply"),
+                overlay_png: v.overlay_png,
+            },
+            v.cloud_ply,
+        ));
+    }
+    Err(why.join("; "))
 }
 
 /// The summary of one pair, as printed by the CLI and written to the report.

@@ -5,6 +5,10 @@
 //!   z-buffer that culls points hidden behind nearer ones.
 //! * [`overlay`]: the projected points as depth-coloured discs over the greyed image (PNG).
 //! * [`colored_cloud`]: each visible point with the image's colour under it (PLY).
+//! * [`plots`]: the calibration report's plots (SVG and PNG).
+//! * [`report`]: `report.html` (self-contained) and `report.md`.
+//! * [`recording`]: a validation frame (image + nearest scan, deskewed) from a rigcal
+//!   recording, and its overlay, coloured cloud and edge score.
 //! * [`edge_alignment`]: a score of how well LiDAR depth discontinuities fall on image edges
 //!   (Levinson & Thrun 2013), larger is better; a miscalibration lowers it.
 //!
@@ -17,7 +21,10 @@
 pub mod colored_cloud;
 pub mod edge_alignment;
 pub mod overlay;
+pub mod plots;
 pub mod projection;
+pub mod recording;
+pub mod report;
 
 use std::path::PathBuf;
 
