@@ -19,6 +19,7 @@ pub mod bag;
 pub mod error;
 pub mod imu;
 pub mod kitti_object;
+pub mod lio;
 pub mod plugins;
 pub mod pointcloud;
 pub mod problem;

@@ -1,0 +1,38 @@
+//! LiDAR-inertial odometry (issue 7's front end): from raw scans with per-point times and an IMU
+//! stream to the LiDAR trajectory `T_world_lidar` with per-pose covariance.
+//!
+//! One concept per file:
+//!
+//! * [`imu_propagation`]: the state `(R, p, v, b_a, b_g)` of `T_world_imu`, its 15-dimensional
+//!   error state, IMU propagation with covariance between frames.
+//! * [`deskew`]: per-point motion compensation with the propagated IMU poses.
+//! * [`voxel_downsample`]: voxel-grid centroids (and the voxel hash shared with the map).
+//! * [`local_map`]: a voxel-hash map of world points around the current pose, nearest
+//!   neighbours and local planes.
+//! * [`lio_odometry`]: the per-frame loop, an iterated error-state Kalman filter with
+//!   point-to-plane scan-to-map updates (FAST-LIO2-like).
+//! * [`metrics`]: ATE after SE(3) alignment, RPE, distance.
+//! * [`simulated_input`]: LIO input from the rig simulator, for tests and benchmarks.
+//!
+//! Frames and conventions follow DESIGN.md: `T_a_b` maps points of b into a, tangents `[ω; v]`
+//! with right perturbation, metres, radians, seconds. The trajectory is a
+//! [`crate::Trajectory`] (write it with [`crate::trajectory::write_tum`]).
+//!
+//! Not here yet: the sliding-window smoother on the engine (ImuFactor + ICP factor + bias random
+//! walk, marginalization into a `MarginalPrior`); the filter's estimates are final per frame.
+
+pub mod deskew;
+pub mod error;
+pub mod imu_propagation;
+pub mod lio_odometry;
+pub mod local_map;
+pub mod metrics;
+pub mod simulated_input;
+pub mod voxel_downsample;
+
+pub use error::LioError;
+pub use imu_propagation::{ImuNoise, LioState, Matrix15};
+pub use lio_odometry::{FrameEstimate, LioOdometry, LioOptions};
+pub use local_map::{LocalMap, LocalMapOptions};
+pub use metrics::{evaluate, OdometryErrors};
+pub use simulated_input::{simulate_lio_input, SimulatedLioInput};
