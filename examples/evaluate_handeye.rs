@@ -119,8 +119,16 @@ fn main() {
     }
     println!("| case | mode | rot. error (°) | trans. error (mm) | scale error (%) | δ error (ms) | δ σ (ms) | 3σ rot / trans (°, mm) | weak flagged | inliers | time (s) |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
-    for case in &cases {
-        for mode in [Mode::TwoStage, Mode::Joint, Mode::SlidingWindow] {
+    // Optional filters: `-- [--case SUBSTRING] [--mode two-stage|joint|sliding-window]`;
+    // `--vectors` prints each error's direction (stderr).
+    let args: Vec<String> = std::env::args().collect();
+    let arg = |flag: &str| args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).cloned();
+    let (case_filter, mode_filter) = (arg("--case"), arg("--mode"));
+    for case in cases.iter().filter(|c| case_filter.as_ref().is_none_or(|f| c.name.contains(f.as_str()))) {
+        for mode in [Mode::TwoStage, Mode::Joint, Mode::SlidingWindow]
+            .into_iter()
+            .filter(|m| mode_filter.as_ref().is_none_or(|f| m.to_string() == *f))
+        {
             let settings = PipelineSettings {
                 camera_metric: case.metric,
                 mode,
@@ -137,6 +145,21 @@ fn main() {
             match r {
                 Ok(r) => {
                     let e = CalibrationError::between(&case.truth, &r.extrinsic);
+                    if args.iter().any(|a| a == "--vectors") {
+                        // The error's direction: consistent across estimators of one sequence
+                        // means the reference frame, not the calibration, is off.
+                        let d = case.truth.inverse().compose(&r.extrinsic).log();
+                        eprintln!(
+                            "{} / {mode}: error rotation vector (camera frame, °) [{:.3} {:.3} {:.3}], translation (mm) [{:.1} {:.1} {:.1}]",
+                            case.name,
+                            d[0].to_degrees(),
+                            d[1].to_degrees(),
+                            d[2].to_degrees(),
+                            1000.0 * (r.extrinsic.translation - case.truth.translation)[0],
+                            1000.0 * (r.extrinsic.translation - case.truth.translation)[1],
+                            1000.0 * (r.extrinsic.translation - case.truth.translation)[2],
+                        );
+                    }
                     let scale =
                         case.scale.map(|s| format!("{:.3}", 100.0 * (r.scales[0] / s - 1.0))).unwrap_or("–".into());
                     let (sr, st) = r.three_sigma();

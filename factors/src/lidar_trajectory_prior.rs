@@ -290,10 +290,16 @@ mod tests {
     fn jacobians_match_central_differences() {
         let mut rng = StdRng::seed_from_u64(31);
         let mut checked = 0;
-        for trial in 0..200 {
+        for trial in 0..400 {
             let angle = [1e-7, 0.1, 1.0, 1.8][trial % 4];
             let step = [1e-6, 0.05, 0.5, 1.2][trial % 4];
-            let s = snippet(&mut rng, step);
+            // Both interpolations: the geodesic and the C¹ cubic Hermite.
+            let interpolation = if trial < 200 {
+                crate::pose_interpolation::Interpolation::Geodesic
+            } else {
+                crate::pose_interpolation::Interpolation::CubicHermite
+            };
+            let s = snippet(&mut rng, step).with_interpolation(interpolation);
             let x = random_pose(&mut rng, 1.5, 0.5);
             let delta = rng.random_range(-0.05..0.05);
             let t = rng.random_range(s.stamps()[2]..s.stamps()[5]) - delta;
@@ -310,7 +316,7 @@ mod tests {
             check_jacobians(&f, &[&c, &x], 1e-6, 1e-5).unwrap();
             checked += 1;
         }
-        assert!(checked > 180, "only {checked} trials checked");
+        assert!(checked > 360, "only {checked} trials checked");
     }
 
     #[test]

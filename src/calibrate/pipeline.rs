@@ -99,6 +99,11 @@ pub struct PipelineSettings {
     pub min_pairs: usize,
     /// Window length and step of the sliding-window mode, seconds.
     pub sliding_window: (f64, f64),
+    /// Smallest spacing of the camera key frames, seconds: in the two-stage fusion, and in the
+    /// joint and sliding-window problems (0: every camera pose). Key frames bound the problem's
+    /// size at high camera rates, and, where the VO noise is white per pose, give each VO step
+    /// a baseline that keeps the scale from being biased low (`trajectory_fusion`).
+    pub keyframe_interval_s: (f64, f64),
 }
 
 impl Default for PipelineSettings {
@@ -119,6 +124,7 @@ impl Default for PipelineSettings {
             initial: None,
             min_pairs: 10,
             sliding_window: (10.0, 2.0),
+            keyframe_interval_s: (0.1, 0.2),
         }
     }
 }
@@ -207,6 +213,65 @@ pub struct PipelineResult {
     pub window_updates: Vec<WindowUpdate>,
     /// Warnings for the user.
     pub warnings: Vec<String>,
+    /// The angular-speed cross-correlation curve `(δ, correlation)` of the first time offset
+    /// (empty when the offset was given), for the report.
+    pub time_offset_curve: Vec<(f64, f64)>,
+    /// Every motion pair's hand-eye residual at the final estimate, with its RANSAC and χ²
+    /// verdicts, in time order, for the report.
+    pub pair_residuals: Vec<PairResidual>,
+}
+
+/// One motion pair's hand-eye residual `A X` against `X B` at the final `X` and scale.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairResidual {
+    /// Start of the pair, LiDAR clock, seconds.
+    pub t_start: f64,
+    /// End of the pair, LiDAR clock, seconds.
+    pub t_end: f64,
+    /// The rotation angle of `(R_A R_X)ᵀ R_X R_B`, degrees.
+    pub rotation_deg: f64,
+    /// `‖R_A t_X + t_A − R_X t_B / s − t_X‖`, metres (LiDAR frame).
+    pub translation_m: f64,
+    /// Kept by RANSAC.
+    pub ransac_inlier: bool,
+    /// Kept by RANSAC and by the χ² test of the hand-eye refinement.
+    pub inlier: bool,
+}
+
+/// The residuals of `pairs` (with their camera-clock stamps `tau`) at `x` and `scales`.
+fn pair_residuals(
+    pairs: &[rigcal_factors::MotionPair],
+    tau: &[(f64, f64)],
+    ransac: &[bool],
+    refined: &[bool],
+    x: &SE3,
+    scales: &[f64],
+    delta: f64,
+) -> Vec<PairResidual> {
+    let mut kept = refined.iter();
+    let rx = x.rotation.matrix();
+    pairs
+        .iter()
+        .zip(tau)
+        .zip(ransac)
+        .map(|((p, &(ta, tb)), &r)| {
+            let inlier = r && kept.next().copied().unwrap_or(false);
+            let s = scales.get(p.segment).or(scales.first()).copied().unwrap_or(1.0);
+            let s = if s.is_finite() && s > 0.0 { s } else { 1.0 };
+            let ra = p.lidar.rotation.matrix();
+            let rot = (ra * rx).transpose() * rx * p.camera.rotation.matrix();
+            let angle = ((rot.trace() - 1.0) * 0.5).clamp(-1.0, 1.0).acos();
+            let e = ra * x.translation + p.lidar.translation - rx * p.camera.translation / s - x.translation;
+            PairResidual {
+                t_start: ta + delta,
+                t_end: tb + delta,
+                rotation_deg: angle.to_degrees(),
+                translation_m: e.norm(),
+                ransac_inlier: r,
+                inlier,
+            }
+        })
+        .collect()
 }
 
 /// Why the calibration failed.
@@ -286,6 +351,7 @@ pub fn calibrate_trajectories(
     check_overlap(lidar, camera, lo, hi, min_overlap)?;
 
     // Time offset.
+    let mut time_offset_curve = Vec::new();
     let (delta0, estimate_delta) = match settings.time_offset {
         TimeOffsetMode::Auto { center_s, range_s } => {
             progress(Stage::TimeOffset);
@@ -294,6 +360,7 @@ pub fn calibrate_trajectories(
                 (&camera.stamps, &camera.poses),
                 &TimeOffsetSearch { center_s, range_s, ..TimeOffsetSearch::default() },
             )?;
+            time_offset_curve = est.curve.clone();
             if est.peak_correlation < 0.5 || est.secondary_peak_ratio > 0.9 {
                 warnings.push(format!(
                     "the angular-speed correlation is weak (peak {:.2}, secondary peak {:.0} % of it): the first time \
@@ -415,12 +482,22 @@ pub fn calibrate_trajectories(
         &rs,
     )?;
     let inliers = refined.inliers.iter().filter(|&&b| b).count();
+    if refined.variance_factor > 4.0 {
+        warnings.push(format!(
+            "the hand-eye residuals are {:.1}× the configured trajectory noise (variance factor {:.1}): \
+             the covariance and the observability test use the noise the data show; set the LiDAR / VO \
+             noise to match",
+            refined.variance_factor.sqrt(),
+            refined.variance_factor
+        ));
+    }
     let segments = pose_segments(camera, settings.association.jump_factor);
     let scales_init: Vec<f64> = if settings.camera_metric { vec![1.0; segments_n] } else { refined.scales.clone() };
 
     let mut fusion = FusionSettings::new(settings.vo_noise.clone(), settings.refine.lidar_pose_covariance);
     fusion.max_gap_s = settings.association.max_gap_s;
     fusion.estimate_scale = !settings.camera_metric;
+    fusion.keyframe_interval_s = settings.keyframe_interval_s.0;
     // The refinement's result; each mode replaces what it estimates.
     let metric_or = |v: &[f64]| if settings.camera_metric { vec![1.0] } else { v.to_vec() };
     let base = PipelineResult {
@@ -446,6 +523,8 @@ pub fn calibrate_trajectories(
         certificate: None,
         window_updates: Vec::new(),
         warnings,
+        time_offset_curve,
+        pair_residuals: Vec::new(),
     };
     let fusion_input = |holds| FusionInput {
         lidar: &lidar_snippet,
@@ -515,6 +594,7 @@ pub fn calibrate_trajectories(
             let mut joint = fusion.clone();
             joint.extrinsic_free = true;
             joint.time_offset_free = estimate_delta;
+            joint.keyframe_interval_s = settings.keyframe_interval_s.1;
             let fused = fuse(&fusion_input(&refined.holds), &joint)?;
             PipelineResult {
                 extrinsic: fused.extrinsic,
@@ -538,6 +618,8 @@ pub fn calibrate_trajectories(
             options.estimate_time_offset = estimate_delta;
             options.max_gap_s = settings.association.max_gap_s;
             options.holds = refined.holds.clone();
+            options.interpolation = settings.association.interpolation;
+            options.keyframe_interval_s = settings.keyframe_interval_s.1;
             let updates = sliding_window_calibration(
                 lidar,
                 camera,
@@ -563,6 +645,16 @@ pub fn calibrate_trajectories(
             }
         }
     };
+    let tau: Vec<(f64, f64)> = index.iter().map(|(i, j)| (assoc.target_stamps[*i], assoc.target_stamps[*j])).collect();
+    result.pair_residuals = pair_residuals(
+        &pairs,
+        &tau,
+        &cf.inliers,
+        &refined.inliers,
+        &result.extrinsic,
+        &result.scales,
+        result.time_offset,
+    );
     let inlier_pairs: Vec<_> = pairs.iter().zip(&cf.inliers).filter(|(_, &i)| i).map(|(p, _)| *p).collect();
     certify(&inlier_pairs, settings.camera_metric, &mut result);
     if result.vo_factors > 0 && result.vo_outliers * 10 > result.vo_factors {

@@ -56,6 +56,19 @@
 //! [`DirectionalPriorSE3`] with the hold's standard deviation; the reported covariance is the
 //! one of that held problem, so the held directions show the hold's σ, not a made-up
 //! certainty.
+//!
+//! # Honest uncertainty: the variance factor
+//!
+//! The covariance above is right only if the configured noise is. Real visual odometry at car
+//! speed drifts far more than a handheld rig's per-pose noise, and a covariance from the
+//! configured noise would then be several times too small (a confident wrong number). So the
+//! pairs' whitened residuals give the a-posteriori variance factor, robustly, from the median:
+//! `σ₀² = median(χ²ᵢ) / median(χ²₆) · n / (n − p/6)` (`n` pairs, `p` estimated parameters; the
+//! median ignores the outliers the robust kernel down-weights; the residuals of interleaved
+//! chains are correlated, but each one's distribution is not). When `σ₀² > 1` the information
+//! is divided by it before the observability test, the covariance multiplied by it, and the
+//! inlier test's threshold scaled by it. It is never used to shrink the covariance (`σ₀² < 1` means the configured
+//! noise is pessimistic, which is kept).
 
 use nalgebra::{DMatrix, Matrix3, Matrix6, Vector6};
 use rigcal_engine::{
@@ -176,8 +189,12 @@ pub struct Refined {
     /// The holds on the weak directions (priors at the prior mean / initial value), for use in
     /// a larger problem (the joint calibration).
     pub holds: Vec<DirectionalPriorSE3>,
-    /// Eigenvalues of the rotation and translation information blocks (before any hold).
+    /// Eigenvalues of the rotation and translation information blocks (before any hold),
+    /// divided by the variance factor.
     pub information_eigenvalues: ([f64; 3], [f64; 3]),
+    /// A-posteriori variance factor `σ₀² ≥ 1` from the pairs' whitened residuals (module
+    /// documentation); the covariance and the observability test are scaled by it.
+    pub variance_factor: f64,
     /// Final cost.
     pub final_cost: f64,
     /// Iterations of the last round.
@@ -410,6 +427,31 @@ fn weak_in_block(
     (weak, ev)
 }
 
+/// Whitened χ² of one hand-eye factor at `values` (`None` if it cannot be evaluated).
+fn pair_chi2(f: &HandEyeFactor, values: &Values) -> Option<f64> {
+    let vars: Vec<&dyn Variable> = f.keys().iter().filter_map(|k| values.get_dyn(*k)).collect();
+    let mut r = vec![0.0; 6];
+    f.evaluate(&vars, &mut r, None).ok()?;
+    f.noise_model().whiten(&mut r);
+    Some(r.iter().map(|v| v * v).sum())
+}
+
+/// Median of the χ² distribution with 6 degrees of freedom.
+const CHI2_6_MEDIAN: f64 = 5.348_120_627;
+
+/// The variance factor `max(1, median χ² / median χ²₆ · n / (n − p/6))` over the pairs (module
+/// documentation); 1 when there are too few pairs to tell.
+fn variance_factor(factors: &[HandEyeFactor], values: &Values, parameters: usize) -> f64 {
+    let mut chi2: Vec<f64> = factors.iter().filter_map(|f| pair_chi2(f, values)).collect();
+    let n = chi2.len() as f64;
+    if chi2.len() * 6 < parameters + 12 {
+        return 1.0;
+    }
+    chi2.sort_by(f64::total_cmp);
+    let median = chi2[chi2.len() / 2];
+    (median / CHI2_6_MEDIAN * n / (n - parameters as f64 / 6.0)).max(1.0)
+}
+
 fn solve_rounds(
     input: &RefineInput,
     settings: &RefineSettings,
@@ -474,7 +516,8 @@ pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined,
         prior_factor = PriorSE3::new(EXTRINSIC_KEY, *mean, noise);
         dyn_factors.push(&prior_factor);
     }
-    let h = information(&dyn_factors, &values, &keys);
+    let variance_factor = variance_factor(&factors, &values, keys.len() + 5);
+    let h = information(&dyn_factors, &values, &keys) / variance_factor;
     let info_x = extrinsic_information(&h);
     // Conditional blocks: rotation given translation and vice versa.
     let cond = |a: usize, b: usize| -> Matrix3<f64> {
@@ -564,7 +607,7 @@ pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined,
     }
     let mut opt = Optimizer::new(&graph, &values, &[], settings.solver.clone())?;
     let marginal = opt.marginal_covariance(&keys)?;
-    let m = &marginal.matrix;
+    let m = &(marginal.matrix.clone() * variance_factor);
     let covariance = Matrix6::from_fn(|r, c| m[(r, c)]);
     let mut scale_std = Vec::new();
     let mut scales = Vec::new();
@@ -586,17 +629,10 @@ pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined,
         (input.time_offset, None)
     };
     // Inliers: χ² of each pair at the solution.
+    // (against the threshold scaled by the variance factor: the noise the data show)
     let inliers = factors
         .iter()
-        .map(|f| {
-            let vars: Vec<&dyn Variable> = f.keys().iter().filter_map(|k| values.get_dyn(*k)).collect();
-            let mut r = vec![0.0; 6];
-            if f.evaluate(&vars, &mut r, None).is_err() {
-                return false;
-            }
-            f.noise_model().whiten(&mut r);
-            r.iter().map(|v| v * v).sum::<f64>() < settings.outlier_chi2
-        })
+        .map(|f| pair_chi2(f, &values).is_some_and(|c| c < settings.outlier_chi2 * variance_factor))
         .collect();
     Ok(Refined {
         extrinsic: *values.get::<SE3>(EXTRINSIC_KEY).unwrap_or(&input.extrinsic),
@@ -609,6 +645,7 @@ pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined,
         weak,
         holds,
         information_eigenvalues: (ev_r, ev_t),
+        variance_factor,
         final_cost,
         iterations,
     })

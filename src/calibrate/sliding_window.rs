@@ -54,6 +54,7 @@ use rigcal_engine::{
     EngineError, FactorGraph, Key, MarginalPrior, Optimizer, RobustKernel, SolverOptions, Values, VectorVariable, SE3,
 };
 use rigcal_factors::directional_prior_se3::DirectionalPriorSE3;
+use rigcal_factors::pose_interpolation::Interpolation;
 use rigcal_factors::vo_between::SpeedDependentNoise;
 use rigcal_factors::{LidarPriorReference, LidarTrajectoryPrior, PoseSnippet, VoBetweenFactor};
 use rigcal_sensors::Trajectory;
@@ -85,6 +86,10 @@ pub struct SlidingWindowOptions {
     /// Holds on weak directions of `X` (from the refinement's observability analysis), added to
     /// every window (never to the marginalization, so they are not counted twice).
     pub holds: Vec<DirectionalPriorSE3>,
+    /// How the LiDAR trajectory is interpolated at the camera stamps (default: the geodesic;
+    /// the pipeline passes its association setting, the C¹ cubic Hermite, which on the
+    /// evaluation suite's handheld cases brings the δ error from 5–7 ms to ≤ 1.2 ms).
+    pub interpolation: Interpolation,
     /// Solver options of each window.
     pub solver: SolverOptions,
 }
@@ -105,6 +110,7 @@ impl SlidingWindowOptions {
             max_gap_s: 0.5,
             time_margin_s: 0.2,
             holds: Vec::new(),
+            interpolation: Interpolation::Geodesic,
             solver: SolverOptions { function_tolerance: 1e-12, max_iterations: 50, ..SolverOptions::default() },
         }
     }
@@ -169,6 +175,24 @@ pub enum SlidingWindowError {
         window_s: f64,
         /// The key-frame spacing.
         keyframe_interval_s: f64,
+    },
+    /// The time offset left the range the LiDAR windows were cut for: the window's data do not
+    /// determine it (e.g. too few key frames), and the estimate would be a confident wrong
+    /// number.
+    #[error(
+        "the window ending at {t_end:.3} s moved the time offset to {delta:.4} s, more than \
+         time_margin_s = {margin} s from the initial {initial:.4} s: the window does not determine it \
+         (too few or too sparse camera poses); use the two-stage mode or a longer window"
+    )]
+    TimeOffsetDiverged {
+        /// End of the window.
+        t_end: f64,
+        /// The estimate.
+        delta: f64,
+        /// The initial value.
+        initial: f64,
+        /// The allowed range.
+        margin: f64,
     },
     /// A factor could not be built.
     #[error("sliding-window calibration, camera pose {pose}: {message}")]
@@ -417,7 +441,8 @@ pub fn sliding_window_calibration(
         return Err(SlidingWindowError::Input("the initial extrinsic is not finite".into()));
     }
     let lidar_snippet = PoseSnippet::new(lidar.stamps.clone(), lidar.poses.clone())
-        .map_err(|e| SlidingWindowError::Input(format!("the LiDAR trajectory: {e}")))?;
+        .map_err(|e| SlidingWindowError::Input(format!("the LiDAR trajectory: {e}")))?
+        .with_interpolation(options.interpolation);
     let margin = if options.estimate_time_offset { options.time_margin_s } else { 0.0 };
     let (l0, l1) = (lidar_snippet.start(), lidar_snippet.end());
     let usable = |tau: f64| {
@@ -512,6 +537,17 @@ pub fn sliding_window_calibration(
         let mut opt = Optimizer::new(&graph, &values, &fixed, options.solver.clone())?;
         let summary = opt.run()?.clone();
         opt.update_values(&mut values);
+        if options.estimate_time_offset {
+            let delta = problem.current(&values).1;
+            if !(delta - initial_time_offset).abs().le(&options.time_margin_s) {
+                return Err(SlidingWindowError::TimeOffsetDiverged {
+                    t_end,
+                    delta,
+                    initial: initial_time_offset,
+                    margin: options.time_margin_s,
+                });
+            }
+        }
 
         // Covariance of the calibration variables.
         let used = graph.keys();

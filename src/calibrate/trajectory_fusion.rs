@@ -4,15 +4,15 @@
 //!
 //! # Problem
 //!
-//! Variables: one metric camera pose `C_k = T_world_camera(τ_k)` per camera pose whose LiDAR time
-//! `τ_k + δ` lies inside the LiDAR trajectory (`world` = the LiDAR odometry's world, metres), one
+//! Variables: one metric camera pose `C_k = T_world_camera(τ_k)` per camera key frame whose LiDAR
+//! time `τ_k + δ` lies inside the LiDAR trajectory (`world` = the LiDAR odometry's world, metres), one
 //! scale `s_m` (camera units per metre) per VO segment `m` (a relocalization into a new map
 //! starts a new segment), the extrinsic `X = T_lidar_camera` and the time offset `δ`
 //! (`t_lidar = t_camera + δ`).
 //!
 //! Factors:
-//! * [`VoBetweenFactor::with_scale`] between consecutive camera poses of one segment without a
-//!   gap: `r = Log(D_s(Z)⁻¹ C_k⁻¹ C_{k+1})` with the measured VO motion `Z = B_k⁻¹ B_{k+1}` (camera
+//! * [`VoBetweenFactor::with_scale`] between consecutive key frames of one segment without a
+//!   gap between them: `r = Log(D_s(Z)⁻¹ C_k⁻¹ C_{k+1})` with the measured VO motion `Z = B_k⁻¹ B_{k+1}` (camera
 //!   units), `D_s(Z) = (R_Z, t_Z / s)`, and the speed-dependent covariance of eq. 13,
 //!   `Σ_rv = (v + λ) Σ_r0 / k` (`v` metric speed, `Σ_r0` in rad² and m²); optionally robust
 //!   (frozen poses and tracking glitches).
@@ -20,6 +20,14 @@
 //!   pose interpolated on SE(3), with the LiDAR pose covariance moved to the camera frame
 //!   (eqs. 14–15: the least-squares fusion of the two is the information-weighted mean).
 //! * Optional holds ([`DirectionalPriorSE3`]) on weak directions of `X`.
+//!
+//! Key frames (`keyframe_interval_s`): camera poses at least that far apart along each unbroken
+//! VO chain (the first pose after a gap, a new segment or an unusable stretch always starts a
+//! new chain); 0 keeps every pose. VO noise that is white per pose (jitter rather than drift)
+//! is large against the motion of consecutive 30 Hz frames, and consecutive steps share a
+//! pose's jitter, so steps treated as independent are mis-weighted and bias the scale low
+//! (errors in variables); key frames a few tenths of a second apart give each step a useful
+//! baseline and bound the problem's size, as key-frame estimators do.
 //!
 //! Two-stage (paper): `X` and `δ` fixed at their current estimates; the fused camera trajectory
 //! and the scales come out, and the hand-eye problem is solved on the fused trajectory next.
@@ -60,6 +68,9 @@ pub struct FusionSettings {
     pub time_offset_free: bool,
     /// A camera step longer than this (seconds) gets no VO factor.
     pub max_gap_s: f64,
+    /// Smallest spacing of the key frames fused, seconds (0: every camera pose); ≥ 0. The VO
+    /// factor between consecutive key frames spans the camera motion between them.
+    pub keyframe_interval_s: f64,
     /// LiDAR time kept around each camera pose for `δ` to move in, seconds.
     pub time_margin_s: f64,
     /// χ² (6 dof) above which a VO factor counts as an outlier at the solution.
@@ -79,6 +90,7 @@ impl FusionSettings {
             extrinsic_free: false,
             time_offset_free: false,
             max_gap_s: 0.5,
+            keyframe_interval_s: 0.0,
             time_margin_s: 0.2,
             outlier_chi2: 16.81,
             solver: SolverOptions { function_tolerance: 1e-12, max_iterations: 50, ..SolverOptions::default() },
@@ -168,6 +180,46 @@ fn lidar_cov_at(input: &FusionInput, settings: &FusionSettings, t: f64) -> Matri
     }
 }
 
+/// The key frames among the usable camera poses: `source[k]` indexes the camera trajectory,
+/// `linked[k]` says whether a VO factor joins key frames `k` and `k + 1` (every camera step
+/// between them in one VO segment and no longer than `max_gap_s`).
+struct KeyFrames {
+    source: Vec<usize>,
+    linked: Vec<bool>,
+}
+
+/// Key frames at least `keyframe_interval_s` apart along each unbroken VO chain; the first
+/// usable pose after a break (gap, new segment, unusable stretch) always starts a new chain.
+fn select_keyframes(input: &FusionInput, settings: &FusionSettings, usable: &[bool]) -> KeyFrames {
+    let mut source: Vec<usize> = Vec::new();
+    let mut linked: Vec<bool> = Vec::new();
+    // Whether the chain since the last key frame is unbroken.
+    let mut chain_ok = false;
+    for (i, &ok) in usable.iter().enumerate() {
+        if !ok {
+            chain_ok = false;
+            continue;
+        }
+        let tau = input.camera_stamps[i];
+        let step_ok = i > 0
+            && input.segments[i] == input.segments[i - 1]
+            && tau - input.camera_stamps[i - 1] <= settings.max_gap_s;
+        chain_ok = chain_ok && step_ok;
+        let take = match source.last() {
+            None => true,
+            Some(&last) => !chain_ok || tau - input.camera_stamps[last] >= settings.keyframe_interval_s - 1e-9,
+        };
+        if take {
+            if !source.is_empty() {
+                linked.push(chain_ok);
+            }
+            source.push(i);
+            chain_ok = true;
+        }
+    }
+    KeyFrames { source, linked }
+}
+
 /// The factors at the current values (noise propagated there).
 struct Built {
     vo: Vec<VoBetweenFactor>,
@@ -177,9 +229,10 @@ struct Built {
 fn build(
     input: &FusionInput,
     settings: &FusionSettings,
-    used: &[usize],
+    keyframes: &KeyFrames,
     values: &Values,
 ) -> Result<Built, FusionError> {
+    let used = &keyframes.source;
     let x = *values.get::<SE3>(EXTRINSIC_KEY).unwrap_or(&input.extrinsic);
     let delta = values.get::<VectorVariable>(TIME_OFFSET_KEY).map(|v| v.0[0]).unwrap_or(input.time_offset);
     let reference = LidarPriorReference::new(x, delta);
@@ -213,7 +266,7 @@ fn build(
         if k + 1 < used.len() {
             let j = used[k + 1];
             let dt = input.camera_stamps[j] - tau;
-            if j == i + 1 && input.segments[j] == input.segments[i] && dt <= settings.max_gap_s {
+            if keyframes.linked[k] {
                 let seg = input.segments[i];
                 let s = values.get::<VectorVariable>(scale_key(seg)).map(|v| v.0[0]).unwrap_or(1.0);
                 let z = input.camera_poses[i].between(&input.camera_poses[j]);
@@ -261,14 +314,22 @@ pub fn fuse(input: &FusionInput, settings: &FusionSettings) -> Result<Fused, Fus
             input.segments.len()
         )));
     }
+    if !(settings.keyframe_interval_s.is_finite() && settings.keyframe_interval_s >= 0.0) {
+        return Err(FusionError::Input(format!(
+            "keyframe_interval_s = {}: expected a finite spacing ≥ 0 s",
+            settings.keyframe_interval_s
+        )));
+    }
     // Camera poses whose LiDAR time (with room for δ to move) lies inside the LiDAR trajectory.
     let margin = if settings.time_offset_free { settings.time_margin_s } else { 0.0 };
-    let used: Vec<usize> = (0..n)
-        .filter(|&i| {
+    let usable: Vec<bool> = (0..n)
+        .map(|i| {
             let t = input.camera_stamps[i] + input.time_offset;
             t - margin >= input.lidar.start() && t + margin <= input.lidar.end()
         })
         .collect();
+    let keyframes = select_keyframes(input, settings, &usable);
+    let used = keyframes.source.clone();
     if used.len() < 3 {
         return Err(FusionError::Input(format!(
             "only {} camera pose(s) fall inside the LiDAR trajectory ({:.3} … {:.3} s) at δ = {:.4} s",
@@ -306,7 +367,7 @@ pub fn fuse(input: &FusionInput, settings: &FusionSettings) -> Result<Fused, Fus
     }
     let holds = if settings.extrinsic_free { input.holds } else { &[] };
 
-    let mut built = build(input, settings, &used, &values)?;
+    let mut built = build(input, settings, &keyframes, &values)?;
     // Segments without a single VO factor have an undetermined scale: an error, not a number.
     let mut seg_factors = vec![0usize; segments];
     for f in &built.vo {
@@ -329,7 +390,7 @@ pub fn fuse(input: &FusionInput, settings: &FusionSettings) -> Result<Fused, Fus
         cost = summary.final_cost;
         iterations = summary.iterations;
         values = opt.values();
-        built = build(input, settings, &used, &values)?;
+        built = build(input, settings, &keyframes, &values)?;
     }
 
     // Marginal covariance of the estimated calibration variables.
