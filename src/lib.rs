@@ -11,6 +11,7 @@ pub mod config;
 pub mod evaluation;
 pub mod fuzzing;
 pub mod inspect;
+pub mod interrupt;
 pub mod output;
 pub mod simulate;
 pub mod solve;

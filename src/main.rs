@@ -190,10 +190,19 @@ impl From<rigcal_sensors::ReadError> for InputError {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Err(e) = rigcal::interrupt::install() {
+        eprintln!("warning: Ctrl-C will kill the run instead of stopping it cleanly: {e}");
+    }
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
+            // After Ctrl-C a failing run failed because of it (an output refused, the solver
+            // stopped): exit as shells report a SIGINT.
+            let interrupted = rigcal::interrupt::requested();
+            if interrupted {
+                return ExitCode::from(130);
+            }
             let input_error = e.chain().any(|c| {
                 c.downcast_ref::<SolveError>().is_some_and(|s| s.is_input_error())
                     || c.downcast_ref::<InputError>().is_some()

@@ -12,6 +12,11 @@ use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+/// The I/O error of a write refused after Ctrl-C (its source is [`crate::interrupt::Interrupted`]).
+fn interrupted_io_error() -> std::io::Error {
+    std::io::Error::new(std::io::ErrorKind::Interrupted, crate::interrupt::Interrupted)
+}
+
 /// A set of files written into one folder all-or-nothing.
 #[derive(Debug)]
 pub struct StagedFiles {
@@ -52,6 +57,10 @@ impl StagedFiles {
     /// final paths.
     pub fn commit(mut self) -> Result<Vec<PathBuf>, (PathBuf, std::io::Error)> {
         let staged = std::mem::take(&mut self.staged);
+        if crate::interrupt::requested() {
+            remove_all(&staged);
+            return Err((self.folder.clone(), interrupted_io_error()));
+        }
         for (tmp, _) in &staged {
             if let Err(e) = File::open(tmp).and_then(|f| f.sync_all()) {
                 remove_all(&staged);
@@ -100,6 +109,9 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> std::io::Result<()> {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(contents)?;
         f.sync_all()?;
+        if crate::interrupt::requested() {
+            return Err(interrupted_io_error());
+        }
         std::fs::rename(&tmp, path)
     })();
     if result.is_err() {

@@ -25,6 +25,9 @@ pub enum SolveError {
     /// The problem could not be solved.
     #[error(transparent)]
     Engine(#[from] EngineError),
+    /// Ctrl-C stopped the solve (exit code 130; nothing is written).
+    #[error(transparent)]
+    Interrupted(#[from] crate::interrupt::Interrupted),
 }
 
 impl SolveError {
@@ -181,6 +184,7 @@ pub fn solve_file(
     initial_damping: Option<f64>,
 ) -> Result<SolveOutcome, SolveError> {
     let problem = read_problem(path, policy)?;
+    crate::interrupt::check()?;
     options.initial_damping = initial_damping.unwrap_or(match problem {
         Problem::PoseGraph(_) => SolverOptions::default().initial_damping,
         Problem::Bundle(_) => BUNDLE_ADJUSTMENT_INITIAL_DAMPING,
@@ -206,8 +210,12 @@ pub fn solve_file(
         _ => values.clone(),
     };
     let init_seconds = started.elapsed().as_secs_f64();
+    crate::interrupt::check()?;
     let mut opt = Optimizer::new(graph, &start, &fixed, options)?;
+    let interrupted = crate::interrupt::requested;
+    opt.set_interrupt(&interrupted);
     let summary = opt.run()?.clone();
+    crate::interrupt::check()?;
     let mut values = start;
     opt.update_values(&mut values);
     drop(opt);
