@@ -91,8 +91,11 @@ impl SparseCholesky {
                 Ok(())
             }
             Err(faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index }) => {
-                // faer reports the pivot in the permuted order.
-                Err(self.symbolic.perm().map(|p| p.arrays().0[index.min(n - 1)]).unwrap_or(index))
+                // faer reports the pivot in the permuted order, 0-based from the supernodal
+                // factorization (dense kernel index + supernode start) but 1-based from the
+                // simplicial one (`k + 1` for column k); undo both, then the permutation.
+                let permuted = if self.supernodal { index } else { index.saturating_sub(1) }.min(n - 1);
+                Err(self.symbolic.perm().map(|p| p.arrays().0[permuted]).unwrap_or(permuted))
             }
         }
     }
@@ -152,4 +155,59 @@ fn block_amd_permutation(s: &BlockStructure) -> Result<(Vec<usize>, Vec<usize>),
         perm_inv[old] = new;
     }
     Ok((perm, perm_inv))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `nb` blocks of `dim` scalars on a chain with links `i → i + 7`; values diagonally
+    /// dominant except the last scalar of block `blind`, whose row and column are zero.
+    fn singular_system(nb: usize, dim: usize, blind: usize) -> (BlockStructure, Vec<f64>, usize) {
+        let mut factors = Vec::new();
+        for i in 0..nb {
+            for j in [i + 1, i + 7] {
+                if j < nb {
+                    factors.push(vec![Some(i as u32), Some(j as u32)]);
+                }
+            }
+        }
+        let dims: Vec<Vec<usize>> = factors.iter().map(|_| vec![dim, dim]).collect();
+        let (s, _) = BlockStructure::new(vec![dim; nb], &factors, &dims);
+        let zero = s.block_offsets[blind] + dim - 1;
+        let mut values = vec![0.0; s.nnz()];
+        for c in 0..s.n {
+            for k in s.col_ptr[c]..s.col_ptr[c + 1] {
+                let r = s.row_idx[k];
+                values[k] = if r == zero || c == zero {
+                    0.0
+                } else if r == c {
+                    100.0
+                } else {
+                    0.1
+                };
+            }
+        }
+        (s, values, zero)
+    }
+
+    fn check(nb: usize, dim: usize, blind: usize, supernodal: bool) {
+        let (s, values, zero) = singular_system(nb, dim, blind);
+        let mut chol = SparseCholesky::new(&s).unwrap();
+        assert_eq!(chol.supernodal, supernodal);
+        let perm = chol.symbolic.perm().unwrap().arrays().0.to_vec();
+        let position = perm.iter().position(|&c| c == zero).unwrap();
+        assert_ne!(position, zero, "the ordering must move the column for this test to mean something");
+        assert_eq!(chol.factorize(&s, &values), Err(zero));
+    }
+
+    #[test]
+    fn a_simplicial_failure_names_the_zero_column_in_the_original_order() {
+        check(30, 2, 11, false);
+    }
+
+    #[test]
+    fn a_supernodal_failure_names_the_zero_column_in_the_original_order() {
+        check(120, 3, 53, true);
+    }
 }
