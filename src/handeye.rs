@@ -99,6 +99,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     check_output_folder(&folder)?;
     let lidar = read_trajectory(&a.lidar, a.format).map_err(InputError::from)?;
     let camera = read_trajectory(&a.camera, a.format).map_err(InputError::from)?;
+    rigcal::interrupt::check()?;
     let settings =
         PipelineSettings { camera_metric: a.camera_metric, time_offset, mode, ..PipelineSettings::default() };
 

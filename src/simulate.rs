@@ -39,6 +39,9 @@ pub enum SimulateError {
         /// What went wrong.
         message: String,
     },
+    /// Ctrl-C stopped the simulation (exit code 130; nothing is written).
+    #[error(transparent)]
+    Interrupted(#[from] crate::interrupt::Interrupted),
 }
 
 /// Reads and checks a simulation config.
@@ -123,8 +126,12 @@ pub fn run_simulation(
     let (file, mcap_tmp) = set.create("recording.mcap").map_err(|e| output_err(&out.join("recording.mcap"), &e))?;
     let mut bag = BagWriter::with_options(BufWriter::new(file), default_options(), &mcap_tmp)
         .map_err(|e| output_err(&out.join("recording.mcap"), &e))?;
-    let mut recording = simulate_recording(&rig, &mut bag, &out.join("recording.mcap"), progress)
-        .map_err(|e| output_err(&out.join("recording.mcap"), &e))?;
+    let mut recording =
+        simulate_recording(&rig, &mut bag, &out.join("recording.mcap"), progress, &crate::interrupt::requested)
+            .map_err(|e| match e {
+                SimulationError::Interrupted => SimulateError::Interrupted(crate::interrupt::Interrupted),
+                e => output_err(&out.join("recording.mcap"), &e),
+            })?;
     let writer = bag.finish().map_err(|e| output_err(&out.join("recording.mcap"), &e))?;
     writer.into_inner().map_err(|e| output_err(&out.join("recording.mcap"), &e.error().to_string()))?;
 

@@ -7,7 +7,7 @@
 
 use rigcal_engine::{EngineError, FactorGraph, Key, Optimizer, SolverOptions, Summary, Values};
 use rigcal_factors::bal::{self, BalError, BalProblem};
-use rigcal_factors::chordal_initialization::chordal_initialization;
+use rigcal_factors::chordal_initialization::chordal_initialization_interruptible;
 use rigcal_factors::g2o::{self, G2oError, NonPositiveDefinite};
 use serde::Serialize;
 use std::path::Path;
@@ -197,6 +197,13 @@ pub fn solve_file(
     let (graph, values) = (problem.graph(), problem.values());
     let started = std::time::Instant::now();
     let file_cost = graph.cost(values)?;
+    // Ctrl-C is polled between the chordal initialization's linear solves.
+    let chordal_initialization = |graph, values, fixed: &[Key]| {
+        chordal_initialization_interruptible(graph, values, fixed, &crate::interrupt::requested).map_err(|e| match e {
+            EngineError::Interrupted => SolveError::Interrupted(crate::interrupt::Interrupted),
+            e => SolveError::Engine(e),
+        })
+    };
     let start = match init {
         Initialization::Chordal if problem.is_3d_pose_graph() => chordal_initialization(graph, values, &fixed)?,
         Initialization::Auto if problem.is_3d_pose_graph() => {

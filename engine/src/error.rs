@@ -54,6 +54,10 @@ pub enum EngineError {
     /// Sparse linear-algebra failure (out of memory, bad structure).
     #[error("sparse linear algebra failed: {0}")]
     Linear(String),
+    /// The caller's interrupt hook asked a multi-stage computation (e.g. the chordal
+    /// initialization) to stop before it finished: no result.
+    #[error("interrupted before the computation finished")]
+    Interrupted,
     /// A covariance was requested for a variable that is fixed or absent.
     #[error("no marginal covariance for {0}: it is fixed or not in the problem")]
     NoCovariance(Key),

@@ -128,6 +128,18 @@ impl Factor for TranslationFactor {
 /// `graph`. Poses in `fixed` keep their values; the others get new rotations and translations.
 /// Other factor types are ignored. Returns the new values (same keys as `values`).
 pub fn chordal_initialization(graph: &FactorGraph, values: &Values, fixed: &[Key]) -> Result<Values, EngineError> {
+    chordal_initialization_interruptible(graph, values, fixed, &|| false)
+}
+
+/// [`chordal_initialization`] that polls `should_stop` between its linear solves (and the
+/// solver polls it too) and returns [`EngineError::Interrupted`] once it answers `true`.
+pub fn chordal_initialization_interruptible(
+    graph: &FactorGraph,
+    values: &Values,
+    fixed: &[Key],
+    should_stop: &(dyn Fn() -> bool + Sync),
+) -> Result<Values, EngineError> {
+    let stop = || if should_stop() { Err(EngineError::Interrupted) } else { Ok(()) };
     let edges: Vec<&BetweenSE3> = graph.factors().iter().filter_map(|f| factor_as::<BetweenSE3>(f.as_ref())).collect();
     // Stage 1: relaxed rotations. The three rows share one linear system (one 3-vector
     // variable per pose), solved three times with the same structure and symbolic analysis.
@@ -160,11 +172,15 @@ pub fn chordal_initialization(graph: &FactorGraph, values: &Values, fixed: &[Key
     }
     let rot_fixed: Vec<Key> = fixed.iter().copied().filter(|k| values.get::<SE3>(*k).is_some()).collect();
     let linear = SolverOptions { solver: SolverKind::GaussNewton, max_iterations: 1, ..SolverOptions::default() };
+    stop()?;
     let mut opt = Optimizer::new(&rot_graph, &row_values(0)?, &rot_fixed, linear.clone())?;
+    opt.set_interrupt(should_stop);
     let mut rows = Vec::with_capacity(3);
     for r in 0..3 {
+        stop()?;
         opt.set_values(&row_values(r)?)?;
         opt.run()?;
+        stop()?;
         rows.push(opt.values());
     }
     let rotation_of = |k: Key| -> Option<SO3> {
@@ -199,8 +215,11 @@ pub fn chordal_initialization(graph: &FactorGraph, values: &Values, fixed: &[Key
             .map_err(|e| EngineError::Linear(e.to_string()))?;
         tr_graph.add(TranslationFactor { keys: [i, j], rotated_translation: ri.act(&e.measured.translation), noise });
     }
+    stop()?;
     let mut opt = Optimizer::new(&tr_graph, &tr_values, fixed, linear)?;
+    opt.set_interrupt(should_stop);
     opt.run()?;
+    stop()?;
     let translations = opt.values();
     let mut out = values.clone();
     for (k, v) in values.iter() {

@@ -101,6 +101,9 @@ pub enum ConfigRunError {
     /// The results could not be rendered or written.
     #[error(transparent)]
     Output(#[from] OutputError),
+    /// Ctrl-C stopped the run (exit code 130; nothing is written).
+    #[error(transparent)]
+    Interrupted(#[from] crate::interrupt::Interrupted),
 }
 
 impl ConfigRunError {
@@ -110,9 +113,12 @@ impl ConfigRunError {
             ConfigRunError::Sensor { .. } | ConfigRunError::Pair { .. } => true,
             ConfigRunError::Pipeline { error, .. } => !matches!(
                 **error,
-                PipelineError::Refine(_) | PipelineError::Fusion(_) | PipelineError::SlidingWindow(_)
+                PipelineError::Refine(_)
+                    | PipelineError::Fusion(_)
+                    | PipelineError::SlidingWindow(_)
+                    | PipelineError::Interrupted
             ),
-            ConfigRunError::Output(_) => false,
+            ConfigRunError::Output(_) | ConfigRunError::Interrupted(_) => false,
         }
     }
 }
@@ -130,6 +136,7 @@ pub fn run_config(loaded: &LoadedConfig, progress: &mut dyn FnMut(&str, Stage)) 
             error: Box::new(error),
         };
         sensor.check(&format!("sensors[{index}]")).map_err(err)?;
+        crate::interrupt::check()?;
         let d = sensor.load(&loaded.base_dir).map_err(err)?;
         sensor.contribute(&d, &mut problem).map_err(err)?;
         data.insert(sensor.name().to_string(), d);
@@ -143,6 +150,7 @@ pub fn run_config(loaded: &LoadedConfig, progress: &mut dyn FnMut(&str, Stage)) 
     let mut pairs = Vec::new();
     let mut extrinsics = Vec::new();
     for (index, pair) in cfg.calibrate.iter().enumerate() {
+        crate::interrupt::check()?;
         let pair_err = |message: String| ConfigRunError::Pair {
             config: loaded.path.clone(),
             index,

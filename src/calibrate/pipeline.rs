@@ -104,6 +104,9 @@ pub struct PipelineSettings {
     /// size at high camera rates, and, where the VO noise is white per pose, give each VO step
     /// a baseline that keeps the scale from being biased low (`trajectory_fusion`).
     pub keyframe_interval_s: (f64, f64),
+    /// Polled at every stage boundary: once it answers `true` the run ends with
+    /// [`PipelineError::Interrupted`] (default: Ctrl-C, [`crate::interrupt::requested`]).
+    pub should_stop: fn() -> bool,
 }
 
 impl Default for PipelineSettings {
@@ -125,6 +128,7 @@ impl Default for PipelineSettings {
             min_pairs: 10,
             sliding_window: (10.0, 2.0),
             keyframe_interval_s: (0.1, 0.2),
+            should_stop: crate::interrupt::requested,
         }
     }
 }
@@ -298,6 +302,9 @@ pub enum PipelineError {
     /// The sliding-window estimation failed.
     #[error("sliding window: {0}")]
     SlidingWindow(#[from] super::sliding_window::SlidingWindowError),
+    /// `should_stop` (Ctrl-C) ended the run between two stages.
+    #[error("{}", crate::interrupt::Interrupted)]
+    Interrupted,
 }
 
 /// Overlap in time of the two trajectories for offsets in `[lo, hi]`; an error when even the
@@ -340,6 +347,14 @@ pub fn calibrate_trajectories(
     settings: &PipelineSettings,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<PipelineResult, PipelineError> {
+    // Each stage starts by polling the interrupt hook (Ctrl-C), then reports itself.
+    let mut enter = |stage: Stage| -> Result<(), PipelineError> {
+        if (settings.should_stop)() {
+            return Err(PipelineError::Interrupted);
+        }
+        progress(stage);
+        Ok(())
+    };
     check_trajectory("LiDAR", lidar).map_err(PipelineError::Input)?;
     check_trajectory("camera", camera).map_err(PipelineError::Input)?;
     let mut warnings = Vec::new();
@@ -354,7 +369,7 @@ pub fn calibrate_trajectories(
     let mut time_offset_curve = Vec::new();
     let (delta0, estimate_delta) = match settings.time_offset {
         TimeOffsetMode::Auto { center_s, range_s } => {
-            progress(Stage::TimeOffset);
+            enter(Stage::TimeOffset)?;
             let est = estimate_time_offset(
                 (&lidar.stamps, &lidar.poses),
                 (&camera.stamps, &camera.poses),
@@ -384,7 +399,7 @@ pub fn calibrate_trajectories(
     };
 
     // Association and motion pairs.
-    progress(Stage::Association);
+    enter(Stage::Association)?;
     let assoc = associate(lidar, camera, delta0, &settings.association)?;
     let (pairs, index) = motion_pairs(&assoc, &settings.association);
     if pairs.len() < settings.min_pairs {
@@ -420,7 +435,7 @@ pub fn calibrate_trajectories(
     }
 
     // Closed form inside RANSAC.
-    progress(Stage::ClosedForm);
+    enter(Stage::ClosedForm)?;
     let mut ransac = settings.ransac.clone();
     ransac.closed_form.estimate_scale = !settings.camera_metric;
     let cf = solve_hand_eye_ransac(&pairs, &ransac).map_err(|e| PipelineError::Degenerate(e.to_string()))?;
@@ -447,7 +462,7 @@ pub fn calibrate_trajectories(
         .collect();
 
     // Nonlinear hand-eye refinement.
-    progress(Stage::Refinement);
+    enter(Stage::Refinement)?;
     let lidar_snippet = PoseSnippet::new(lidar.stamps.clone(), lidar.poses.clone())
         .map_err(|e| PipelineError::Input(format!("the LiDAR trajectory: {e}")))?
         .with_interpolation(settings.association.interpolation);
@@ -539,9 +554,9 @@ pub fn calibrate_trajectories(
     };
     let mut result = match settings.mode {
         Mode::TwoStage => {
-            progress(Stage::Fusion);
+            enter(Stage::Fusion)?;
             let fused = fuse(&fusion_input(&[]), &fusion)?;
-            progress(Stage::FusedHandEye);
+            enter(Stage::FusedHandEye)?;
             let fused_snippet = PoseSnippet::new(fused.stamps.clone(), fused.poses.clone())
                 .map_err(|e| PipelineError::Input(format!("the fused camera trajectory: {e}")))?;
             let delta = refined.time_offset;
@@ -590,7 +605,7 @@ pub fn calibrate_trajectories(
             }
         }
         Mode::Joint => {
-            progress(Stage::Joint);
+            enter(Stage::Joint)?;
             let mut joint = fusion.clone();
             joint.extrinsic_free = true;
             joint.time_offset_free = estimate_delta;
@@ -609,7 +624,7 @@ pub fn calibrate_trajectories(
             }
         }
         Mode::SlidingWindow => {
-            progress(Stage::SlidingWindow);
+            enter(Stage::SlidingWindow)?;
             let mut options =
                 SlidingWindowOptions::new(settings.vo_noise.clone(), settings.refine.lidar_pose_covariance);
             options.window_s = settings.sliding_window.0;
@@ -674,6 +689,9 @@ pub fn calibrate_trajectories(
             w.relative_information,
             if settings.prior.is_some() { "prior" } else { "initial" }
         ));
+    }
+    if (settings.should_stop)() {
+        return Err(PipelineError::Interrupted);
     }
     Ok(result)
 }

@@ -16,6 +16,9 @@ pub enum SimulationError {
         /// The value given.
         got: String,
     },
+    /// The caller's `should_stop` hook stopped the simulation (Ctrl-C) before its end.
+    #[error("the simulation was interrupted before its end")]
+    Interrupted,
     /// Writing an output file failed.
     #[error("cannot write {path}: {message}")]
     Output {

@@ -118,12 +118,16 @@ fn ns(stamp_s: f64) -> u64 {
 }
 
 /// Simulates the whole recording into `bag` (named `bag_path` in errors) and returns the
-/// trajectories and the truth. `progress` is called after each LiDAR frame.
+/// trajectories and the truth. `progress` is called after each LiDAR frame; `should_stop` is
+/// polled before each LiDAR frame and image (the expensive events) and, once it answers `true`,
+/// the simulation ends with [`SimulationError::Interrupted`] (the bag is then incomplete: the
+/// caller discards it).
 pub fn simulate_recording<W: Write + Seek>(
     rig: &Rig,
     bag: &mut BagWriter<W>,
     bag_path: &Path,
     progress: &mut dyn FnMut(Progress),
+    should_stop: &dyn Fn() -> bool,
 ) -> Result<SimulatedRecording, SimulationError> {
     let cfg = &rig.config;
     let seed = cfg.seed;
@@ -195,6 +199,9 @@ pub fn simulate_recording<W: Write + Seek>(
     let mut truth_lidar =
         Trajectory { frame_id: Some("world".into()), child_frame_id: Some("lidar".into()), ..Default::default() };
     for (log_t, event) in &events {
+        if matches!(event, Event::LidarFrame(_) | Event::Image(_)) && should_stop() {
+            return Err(SimulationError::Interrupted);
+        }
         let log_ns = ns(clock + log_t);
         match event {
             Event::Imu(i) => {
