@@ -18,7 +18,9 @@
 //! The file is memory-mapped. When the summary is present (with chunk indexes and channels),
 //! reads use it: only chunks whose time range overlaps the requested range and whose message
 //! indexes mention a requested channel are decompressed (CRC-checked), one at a time, and their
-//! messages are yielded in log-time order. Without a usable summary (a file whose writer did
+//! messages are yielded in log-time order; the file pages of each chunk are released
+//! (`MADV_DONTNEED`) once it is decoded, so the resident memory of a read is one chunk group plus
+//! the messages kept, whatever the file's size. Without a usable summary (a file whose writer did
 //! not finish, or that was truncated) the whole file is scanned linearly; the bag's notes say so.
 //! Nothing here panics on malformed input: every failure is a [`ReadError`] naming the file and
 //! the byte offset of the record (or chunk) concerned.
@@ -45,6 +47,24 @@ impl Bytes {
         match self {
             Bytes::Mapped(m) => m,
             Bytes::Owned(v) => v,
+        }
+    }
+
+    /// Tells the kernel that the file pages of `[offset, offset + len)` are no longer needed, so
+    /// that reading a recording chunk after chunk keeps only the chunk at hand resident (without
+    /// it, every page read stays in the process's resident set until the map is dropped, and the
+    /// peak RSS grows to the bag's size). Owned bytes are left alone.
+    fn release(&self, offset: u64, len: u64) {
+        if let Bytes::Mapped(m) = self {
+            let (Ok(offset), Ok(len)) = (usize::try_from(offset), usize::try_from(len)) else { return };
+            if offset.checked_add(len).is_some_and(|end| end <= m.len()) {
+                // SAFETY: the map is a read-only shared mapping of the file (`Mmap::map`).
+                // MADV_DONTNEED drops its resident pages; a later access reads them again from
+                // the file, so every slice of the map keeps seeing the same bytes. (The hazard
+                // the `unsafe` guards against, discarding modified private pages, cannot occur.)
+                // Failure only means the pages stay resident.
+                let _ = unsafe { m.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, offset, len) };
+            }
         }
     }
 }
@@ -458,7 +478,9 @@ impl Iterator for ChunkBatches<'_> {
         }
         let mut out = Vec::new();
         for ci in group.iter() {
-            match self.bag.read_chunk(ci, &self.wanted, self.start, self.end) {
+            let read = self.bag.read_chunk(ci, &self.wanted, self.start, self.end);
+            self.bag.data.release(ci.chunk_start_offset, ci.chunk_length);
+            match read {
                 Ok(v) => out.extend(v),
                 Err(e) => return Some(Err(e)),
             }
