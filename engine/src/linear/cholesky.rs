@@ -177,9 +177,9 @@ mod tests {
         let zero = s.block_offsets[blind] + dim - 1;
         let mut values = vec![0.0; s.nnz()];
         for c in 0..s.n {
-            for k in s.col_ptr[c]..s.col_ptr[c + 1] {
-                let r = s.row_idx[k];
-                values[k] = if r == zero || c == zero {
+            let rows = &s.row_idx[s.col_ptr[c]..s.col_ptr[c + 1]];
+            for (v, &r) in values[s.col_ptr[c]..s.col_ptr[c + 1]].iter_mut().zip(rows) {
+                *v = if r == zero || c == zero {
                     0.0
                 } else if r == c {
                     100.0
