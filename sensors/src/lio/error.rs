@@ -83,4 +83,20 @@ pub enum LioError {
         /// Frame start, seconds.
         stamp_s: f64,
     },
+    /// The initial state could not be found from the IMU.
+    #[error("LIO initialization at {stamp_s} s: {reason}")]
+    Initialization {
+        /// Start of the initialization window, seconds.
+        stamp_s: f64,
+        /// What was wrong.
+        reason: String,
+    },
+    /// The odometry lost the map or its state left the plausible range.
+    #[error("LIO diverged at the frame of {stamp_s} s: {reason}")]
+    Diverged {
+        /// Frame start, seconds.
+        stamp_s: f64,
+        /// What showed it.
+        reason: String,
+    },
 }

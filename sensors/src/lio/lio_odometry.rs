@@ -196,6 +196,9 @@ pub struct FrameEstimate {
     pub correspondences: usize,
     /// Update iterations (0 for the first frame, or when the IMU prediction was kept).
     pub iterations: usize,
+    /// Point-to-plane information `Σ w_i h_i h_iᵀ / σ²` of the last iteration over
+    /// `[δθ; δp]` (zero without an update); see [`super::degeneracy`].
+    pub information: Matrix6<f64>,
     /// Processing time of the frame, s.
     pub seconds: f64,
 }
@@ -341,8 +344,11 @@ impl LioOdometry {
         let scan = voxel_downsample(&deskewed, o.scan_voxel_size);
 
         // 3. Update.
-        let (state, covariance, correspondences, iterations) =
-            if self.map.is_empty() { (prior, p_prior, 0, 0) } else { self.update(&prior, &p_prior, &scan, t_s)? };
+        let (state, covariance, correspondences, iterations, information) = if self.map.is_empty() {
+            (prior, p_prior, 0, 0, Matrix6::zeros())
+        } else {
+            self.update(&prior, &p_prior, &scan, t_s)?
+        };
 
         // 4. Map.
         let to_map: Vec<Vector3<f64>> = voxel_downsample(&deskewed, o.map_insert_voxel_size)
@@ -371,6 +377,7 @@ impl LioOdometry {
             scan_points: scan.len(),
             correspondences,
             iterations,
+            information,
             seconds: 0.0,
         };
         // Commit.
@@ -387,14 +394,14 @@ impl LioOdometry {
     }
 
     /// The iterated update (step 3 of the module documentation): posterior state, covariance,
-    /// correspondences and iterations.
+    /// correspondences, iterations and the point-to-plane information of the last iteration.
     fn update(
         &self,
         prior: &LioState,
         p_prior: &Matrix15,
         scan: &[Vector3<f64>],
         t_s: f64,
-    ) -> Result<(LioState, Matrix15, usize, usize), LioError> {
+    ) -> Result<(LioState, Matrix15, usize, usize, Matrix6<f64>), LioError> {
         let o = &self.options;
         let info_prior = p_prior.cholesky().ok_or(LioError::Singular { stamp_s: t_s })?.inverse();
         let inv_s2 = 1.0 / (o.point_sigma * o.point_sigma);
@@ -402,6 +409,7 @@ impl LioOdometry {
         let mut a = info_prior;
         let mut used = 0;
         let mut iterations = 0;
+        let mut information = Matrix6::zeros();
         // Planes of the last association; re-associate while the iterate still moves by more
         // than `REASSOCIATE_STEP_M` (at the map's scale a plane stays the same below that).
         let mut planes: Vec<Option<Plane>> = vec![None; scan.len()];
@@ -435,8 +443,9 @@ impl LioOdometry {
             }
             used = count;
             if count < o.min_correspondences {
-                return Ok((*prior, *p_prior, count, 0));
+                return Ok((*prior, *p_prior, count, 0, Matrix6::zeros()));
             }
+            information = hth;
             let e = x.boxminus(prior);
             let mut jac = Matrix15::identity();
             let e_rot = Vector3::new(e[block::ROT], e[block::ROT + 1], e[block::ROT + 2]);
@@ -459,6 +468,6 @@ impl LioOdometry {
             }
         }
         let cov = a.cholesky().ok_or(LioError::Singular { stamp_s: t_s })?.inverse();
-        Ok((x, 0.5 * (cov + cov.transpose()), used, iterations))
+        Ok((x, 0.5 * (cov + cov.transpose()), used, iterations, information))
     }
 }

@@ -12,6 +12,10 @@
 //! * [`lio_odometry`]: the per-frame loop, an iterated error-state Kalman filter with
 //!   point-to-plane scan-to-map updates (FAST-LIO2-like).
 //! * [`metrics`]: ATE after SE(3) alignment, RPE, distance.
+//! * [`initialization`]: the initial state from the IMU alone (gravity, gyro bias, static or
+//!   moving start).
+//! * [`degeneracy`]: weak registration directions (e.g. along a corridor), per frame and summed.
+//! * [`bag_run`]: the odometry on a recording's PointCloud2 scans and Imu messages.
 //! * [`simulated_input`]: LIO input from the rig simulator, for tests and benchmarks.
 //!
 //! Frames and conventions follow DESIGN.md: `T_a_b` maps points of b into a, tangents `[ω; v]`
@@ -21,17 +25,23 @@
 //! Not here yet: the sliding-window smoother on the engine (ImuFactor + ICP factor + bias random
 //! walk, marginalization into a `MarginalPrior`); the filter's estimates are final per frame.
 
+pub mod bag_run;
+pub mod degeneracy;
 pub mod deskew;
 pub mod error;
 pub mod imu_propagation;
+pub mod initialization;
 pub mod lio_odometry;
 pub mod local_map;
 pub mod metrics;
 pub mod simulated_input;
 pub mod voxel_downsample;
 
+pub use bag_run::{run_lio_on_bag, BagLioError, BagLioProgress, BagLioRun, BagLioSettings};
+pub use degeneracy::{DegeneracySummary, FrameDegeneracy};
 pub use error::LioError;
 pub use imu_propagation::{ImuNoise, LioState, Matrix15};
+pub use initialization::{initialize_from_imu, Initialization, InitializationOptions, StartMotion};
 pub use lio_odometry::{FrameEstimate, LioOdometry, LioOptions};
 pub use local_map::{LocalMap, LocalMapOptions};
 pub use metrics::{evaluate, OdometryErrors};

@@ -41,7 +41,8 @@ pub struct SimulatedLioInput {
 
 /// The simulator's default rig (`configs/simulate_garage_handheld.toml`'s settings: handheld
 /// walk, Livox-Horizon-like LiDAR with 24,000 points per frame at 10 Hz, 200 Hz IMU) in `scene`
-/// with `lidar`, `duration_s` long.
+/// with `lidar`, `duration_s` long; its LiDAR odometry stream is ideal (metric, no drift), so
+/// the config can also be recorded with [`crate::simulation::recording::simulate_recording`].
 pub fn default_config(scene: SceneConfig, lidar: LidarConfig, duration_s: f64, seed: u64) -> SimulationConfig {
     SimulationConfig {
         description: Some("LIO benchmark recording".into()),
@@ -53,7 +54,7 @@ pub fn default_config(scene: SceneConfig, lidar: LidarConfig, duration_s: f64, s
         imu: ImuConfig::default(),
         camera: CameraConfig::default(),
         visual_odometry: VoConfig::default(),
-        lidar_odometry: VoConfig::default(),
+        lidar_odometry: VoConfig::ideal_metric(10.0),
         extrinsics: ExtrinsicsConfig::default(),
         record: RecordConfig::default(),
     }
