@@ -137,9 +137,14 @@ pub fn run_config_command(config: &std::path::Path, out: Option<PathBuf>) -> any
             .unwrap_or_else(|_| ProgressStyle::default_spinner()),
     );
     bar.enable_steady_tick(Duration::from_millis(120));
-    let run = rigcal::calibrate::config_run::run_config(&loaded, &mut |pair, stage| {
-        bar.set_message(format!("{pair}: {}", stage.label()))
-    });
+    let run = rigcal::calibrate::config_run::run_config_with_loading(
+        &loaded,
+        &mut |sensor, p| {
+            let total = p.total.map(|t| format!("/{t}")).unwrap_or_default();
+            bar.set_message(format!("{sensor}: {} {}{total} frames", p.what, p.done));
+        },
+        &mut |pair, stage| bar.set_message(format!("{pair}: {}", stage.label())),
+    );
     bar.finish_and_clear();
     let run = run.map_err(|e| {
         if e.is_input_error() {

@@ -33,6 +33,6 @@ pub use imu::ImuSample;
 pub use pointcloud::PointCloud;
 pub use problem::CalibrationProblem;
 pub use rigcal_factors as factors;
-pub use sensor::{Sensor, SensorData, SensorError, SensorKind, TrajectoryHints};
+pub use sensor::{LoadProgress, Sensor, SensorData, SensorError, SensorKind, TrajectoryHints};
 pub use source::TrajectorySource;
 pub use trajectory::Trajectory;

@@ -60,6 +60,20 @@ pub struct SensorData {
     pub trajectory: Option<Trajectory>,
     /// IMU samples, for an IMU.
     pub imu: Vec<ImuSample>,
+    /// What the loading noticed and a report should show (e.g. the LiDAR odometry's degenerate
+    /// directions).
+    pub warnings: Vec<String>,
+}
+
+/// Progress of a long [`Sensor::load_with_progress`] (e.g. the LiDAR odometry over the scans).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LoadProgress {
+    /// What is running.
+    pub what: &'static str,
+    /// Items done (frames, messages).
+    pub done: u64,
+    /// Items in all, when known.
+    pub total: Option<u64>,
 }
 
 /// A sensor could not be set up, read or added to the problem.
@@ -83,6 +97,15 @@ pub enum SensorError {
         sensor: String,
         /// What is missing.
         message: String,
+    },
+    /// The LiDAR-inertial odometry could not make the trajectory from the scans and IMU.
+    #[error("sensor `{sensor}`: LiDAR-inertial odometry: {source}")]
+    Odometry {
+        /// The sensor.
+        sensor: String,
+        /// What went wrong (topic, message, reason).
+        #[source]
+        source: Box<crate::lio::BagLioError>,
     },
     /// The data cannot be used (too few poses, non-finite values, …).
     #[error("sensor `{sensor}`: {source}")]
@@ -125,6 +148,17 @@ pub trait Sensor: fmt::Debug + Send + Sync {
 
     /// Reads the sensor's data; relative paths are taken from `base_dir` (the config's folder).
     fn load(&self, base_dir: &Path) -> Result<SensorData, SensorError>;
+
+    /// [`Sensor::load`] for loads that take long (running an odometry), calling `progress` as
+    /// it goes; the default calls `load`.
+    fn load_with_progress(
+        &self,
+        base_dir: &Path,
+        progress: &mut dyn FnMut(LoadProgress),
+    ) -> Result<SensorData, SensorError> {
+        let _ = progress;
+        self.load(base_dir)
+    }
 
     /// Adds the sensor's variables and factors for `data` to `problem`.
     fn contribute(&self, data: &SensorData, problem: &mut CalibrationProblem) -> Result<(), SensorError>;

@@ -19,7 +19,7 @@ use crate::visualize::plots::{self, Figure};
 use crate::visualize::recording::{perturb, read_validation_frame};
 use crate::visualize::report::{Report, ReportSection, ValidationSummary};
 use rigcal_engine::{RobustKernel, SolverKind, SE3};
-use rigcal_sensors::{CalibrationProblem, Sensor, SensorData, SensorError, Trajectory};
+use rigcal_sensors::{CalibrationProblem, LoadProgress, Sensor, SensorData, SensorError, Trajectory};
 use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -119,6 +119,17 @@ impl ConfigRunError {
 
 /// Calibrates every pair of `loaded`; `progress(pair, stage)` is called at each stage.
 pub fn run_config(loaded: &LoadedConfig, progress: &mut dyn FnMut(&str, Stage)) -> Result<ConfigRun, ConfigRunError> {
+    run_config_with_loading(loaded, &mut |_, _| {}, progress)
+}
+
+/// [`run_config`], with `load_progress(sensor, progress)` called while a sensor loads (e.g. the
+/// LiDAR-inertial odometry over a recording's scans). The sensors' load warnings (degenerate
+/// odometry directions, a moving start) are added to the warnings of the pairs they are in.
+pub fn run_config_with_loading(
+    loaded: &LoadedConfig,
+    load_progress: &mut dyn FnMut(&str, LoadProgress),
+    progress: &mut dyn FnMut(&str, Stage),
+) -> Result<ConfigRun, ConfigRunError> {
     let cfg = &loaded.config;
     let mut problem = CalibrationProblem::new();
     let mut data: HashMap<String, SensorData> = HashMap::new();
@@ -130,7 +141,7 @@ pub fn run_config(loaded: &LoadedConfig, progress: &mut dyn FnMut(&str, Stage)) 
             error: Box::new(error),
         };
         sensor.check(&format!("sensors[{index}]")).map_err(err)?;
-        let d = sensor.load(&loaded.base_dir).map_err(err)?;
+        let d = sensor.load_with_progress(&loaded.base_dir, &mut |p| load_progress(sensor.name(), p)).map_err(err)?;
         sensor.contribute(&d, &mut problem).map_err(err)?;
         data.insert(sensor.name().to_string(), d);
     }
@@ -206,14 +217,19 @@ pub fn run_config(loaded: &LoadedConfig, progress: &mut dyn FnMut(&str, Stage)) 
             return Err(pair_err("prior: a prior needs `initial` (its mean)".into()));
         }
         let label = format!("{} → {}", pair.reference, pair.target);
-        let result = calibrate_trajectories(&reference, &target, &settings, &mut |stage| progress(&label, stage))
+        let mut result = calibrate_trajectories(&reference, &target, &settings, &mut |stage| progress(&label, stage))
             .map_err(|source| ConfigRunError::Pipeline {
-                config: loaded.path.clone(),
-                index,
-                reference: pair.reference.clone(),
-                target: pair.target.clone(),
-                error: Box::new(source),
-            })?;
+            config: loaded.path.clone(),
+            index,
+            reference: pair.reference.clone(),
+            target: pair.target.clone(),
+            error: Box::new(source),
+        })?;
+        for name in [&pair.reference, &pair.target] {
+            if let Some(d) = data.get(name) {
+                result.warnings.extend(d.warnings.iter().map(|w| format!("sensor `{name}`: {w}")));
+            }
+        }
         let (truth, truth_extrinsic) = match &pair.truth {
             Some(file) => {
                 let path = loaded.resolve(file);
@@ -270,8 +286,9 @@ impl ConfigRun {
 
     /// Writes the config's output formats, `report.txt`, `report.html` (self-contained),
     /// `report.md`, the plots (`plot_*.svg` / `.png`) and, where the recording has images and
-    /// scans, the validation frame (`overlay.png`, `colored_cloud.ply`) into `folder`, all or
-    /// nothing. With several pairs, the files of pair `k > 0` are prefixed `pair{k}_`.
+    /// scans, the validation frame (`overlay.png`, `colored_cloud.ply`) and, for a reference
+    /// whose trajectory rigcal's LiDAR-inertial odometry made, that trajectory
+    /// (`<sensor>_lio.tum`) into `folder`, all or nothing. With several pairs, the files of pair `k > 0` are prefixed `pair{k}_`.
     pub fn write(&self, loaded: &LoadedConfig, folder: &std::path::Path) -> Result<Vec<PathBuf>, OutputError> {
         let mut files = Vec::new();
         for f in &loaded.config.output.formats {
@@ -280,8 +297,17 @@ impl ConfigRun {
         }
         files.push(("report.txt".to_string(), self.report(loaded).into_bytes()));
         let mut sections = Vec::new();
+        let mut odometry_written: Vec<&str> = Vec::new();
         for (k, p) in self.pairs.iter().enumerate() {
             let prefix = if k == 0 { String::new() } else { format!("pair{k}_") };
+            // A reference trajectory made by rigcal's LiDAR-inertial odometry is an output too.
+            if !odometry_written.contains(&p.reference.as_str())
+                && loaded.config.sensor(&p.reference).is_some_and(runs_odometry)
+            {
+                odometry_written.push(&p.reference);
+                let tum = rigcal_sensors::trajectory::write_tum(&p.reference_trajectory);
+                files.push((format!("{}_lio.tum", p.reference), tum.into_bytes()));
+            }
             let (figures, plot_errors) = pair_figures(p);
             for (stem, f) in &figures {
                 files.push((format!("{prefix}{stem}.svg"), f.svg.clone().into_bytes()));
@@ -323,6 +349,12 @@ impl ConfigRun {
         files.push(("report.md".to_string(), report.markdown().into_bytes()));
         write_files_atomically(folder, &files)
     }
+}
+
+/// Whether a sensor's trajectory is made by rigcal's LiDAR-inertial odometry (an `odometry`
+/// source in its settings).
+fn runs_odometry(sensor: &dyn Sensor) -> bool {
+    serde_json::to_value(sensor).ok().is_some_and(|v| v.get("odometry").is_some_and(|o| !o.is_null()))
 }
 
 /// The bag a sensor's trajectory is read from (its settings' `bag`), if any.

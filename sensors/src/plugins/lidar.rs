@@ -1,5 +1,7 @@
-//! LiDAR plugin: a LiDAR whose trajectory `T_world_lidar` comes from LiDAR(-inertial) odometry
-//! (a TUM/KITTI/EuRoC/CSV file or a pose / TF topic of a bag).
+//! LiDAR plugin: a LiDAR whose trajectory `T_world_lidar` comes from LiDAR(-inertial) odometry:
+//! either a finished trajectory (a TUM/KITTI/EuRoC/CSV file or a pose / TF topic of a bag), or
+//! the raw scans and IMU of a recording, run through rigcal's LiDAR-inertial odometry
+//! ([`super::lidar_odometry`]).
 //!
 //! It contributes its trajectory as a fixed reference of the problem (the paper's LiDAR
 //! trajectory prior): calibration factors interpolate it on SE(3). Per-pose covariances come from
@@ -13,10 +15,22 @@
 //! trajectory = { file = "lidar.tum" }
 //! noise = { rotation_deg = 0.05, translation_m = 0.005 }   # optional, default shown
 //! ```
+//!
+//! or, from raw data (exactly one of `trajectory` and `odometry`):
+//!
+//! ```toml
+//! [[sensors]]
+//! type = "lidar"
+//! name = "lidar"
+//! odometry = { bag = "run.mcap", scans = "/livox/lidar", imu = "/imu/data",
+//!              gyro_noise_density = 1.7e-4, accel_noise_density = 2.0e-3,
+//!              gyro_random_walk = 2.0e-5, accel_random_walk = 3.0e-3 }
+//! ```
 
+use crate::plugins::lidar_odometry::LidarOdometrySource;
 use crate::plugins::noise::PoseNoise;
 use crate::problem::CalibrationProblem;
-use crate::sensor::{Sensor, SensorData, SensorError, SensorKind};
+use crate::sensor::{LoadProgress, Sensor, SensorData, SensorError, SensorKind};
 use crate::source::TrajectorySource;
 use crate::trajectory::Trajectory;
 use serde::{Deserialize, Serialize};
@@ -35,8 +49,12 @@ fn default_noise() -> PoseNoise {
 pub struct Lidar {
     /// Unique sensor name (its frame in outputs).
     pub name: String,
-    /// Where its trajectory comes from.
-    pub trajectory: TrajectorySource,
+    /// Where its finished trajectory comes from (or give `odometry`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trajectory: Option<TrajectorySource>,
+    /// The raw scans and IMU to run the LiDAR-inertial odometry on (or give `trajectory`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub odometry: Option<LidarOdometrySource>,
     /// Pose noise used where the source has no covariance.
     #[serde(default = "default_noise")]
     pub noise: PoseNoise,
@@ -91,12 +109,50 @@ impl Sensor for Lidar {
     }
 
     fn check(&self, field: &str) -> Result<(), SensorError> {
-        self.trajectory.check(&format!("{field}.trajectory"))?;
+        match (&self.trajectory, &self.odometry) {
+            (Some(t), None) => t.check(&format!("{field}.trajectory"))?,
+            (None, Some(o)) => o.check(&format!("{field}.odometry"))?,
+            (Some(_), Some(_)) => {
+                return Err(SensorError::Config {
+                    field: format!("{field}.odometry"),
+                    message: "give either `trajectory` (a finished LiDAR trajectory) or `odometry` (raw scans \
+                              + IMU), not both"
+                        .into(),
+                })
+            }
+            (None, None) => {
+                return Err(SensorError::Config {
+                    field: field.to_string(),
+                    message: "expected `trajectory = { … }` (a LiDAR trajectory) or `odometry = { bag = …, \
+                              scans = …, imu = …, … }` (raw scans + IMU)"
+                        .into(),
+                })
+            }
+        }
         self.noise.check(&format!("{field}.noise"))
     }
 
     fn load(&self, base_dir: &Path) -> Result<SensorData, SensorError> {
-        Ok(SensorData { trajectory: Some(self.trajectory.load(base_dir)?), ..SensorData::default() })
+        self.load_with_progress(base_dir, &mut |_| {})
+    }
+
+    fn load_with_progress(
+        &self,
+        base_dir: &Path,
+        progress: &mut dyn FnMut(LoadProgress),
+    ) -> Result<SensorData, SensorError> {
+        match (&self.trajectory, &self.odometry) {
+            (Some(t), _) => Ok(SensorData { trajectory: Some(t.load(base_dir)?), ..SensorData::default() }),
+            (None, Some(o)) => {
+                let run = o.run(&self.name, base_dir, progress)?;
+                let warnings = run.warnings();
+                Ok(SensorData { trajectory: Some(run.trajectory), warnings, ..SensorData::default() })
+            }
+            (None, None) => Err(SensorError::Config {
+                field: self.name.clone(),
+                message: "no `trajectory` and no `odometry` source".into(),
+            }),
+        }
     }
 
     fn contribute(&self, data: &SensorData, problem: &mut CalibrationProblem) -> Result<(), SensorError> {

@@ -3,6 +3,7 @@
 pub mod camera;
 pub mod imu;
 pub mod lidar;
+pub mod lidar_odometry;
 pub mod noise;
 pub mod pose_source;
 
