@@ -18,7 +18,7 @@ use rigcal_sensors::lio::{
 use rigcal_sensors::pointcloud::PointCloud;
 use rigcal_sensors::simulation::lidar::{LidarConfig, LivoxHorizonConfig};
 use rigcal_sensors::simulation::recording::{simulate_recording, topics};
-use rigcal_sensors::simulation::rig::{ImageRecording, SimulationConfig};
+use rigcal_sensors::simulation::rig::{ImageRecording, PointFields, SimulationConfig};
 use rigcal_sensors::simulation::scene::{CorridorConfig, SceneConfig};
 use rigcal_sensors::ImuSample;
 use std::path::Path;
@@ -31,6 +31,9 @@ fn config(scene: SceneConfig, duration_s: f64, points: usize) -> SimulationConfi
     c.record.images = ImageRecording::None;
     c.record.point_clouds_every = 1;
     c.record.clock_start_s = CLOCK;
+    // The small-recording layout: x y z time only, coordinates on a 2⁻¹⁰ m grid.
+    c.record.point_fields = PointFields::Xyzt;
+    c.record.point_resolution_m = 0.001;
     c
 }
 
@@ -65,6 +68,12 @@ fn ate(run: &BagLioRun, rig: &rigcal_sensors::simulation::rig::Rig) -> (f64, f64
 fn garage_recording_static_and_moving_start() {
     let cfg = config(SceneConfig::default(), 12.0, 12_000);
     let (bag, rig) = record(&cfg);
+    // The clouds carry x y z time, the coordinates multiples of 2⁻¹⁰ m.
+    let first = bag.read_point_clouds(topics::LIDAR, None).unwrap().next().unwrap().unwrap();
+    let names: Vec<&str> = first.channels.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(names, ["time"]);
+    let q = 2f64.powi(-10);
+    assert!(first.points.iter().all(|p| p.iter().all(|v| (v / q - (v / q).round()).abs() < 1e-6)));
     let s = settings(&cfg);
     let mut calls = 0;
     let run = run_lio_on_bag(&bag, &s, &mut |_| calls += 1).unwrap();

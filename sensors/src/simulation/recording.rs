@@ -5,7 +5,7 @@
 //!
 //! | topic | type | frame | stamp |
 //! |---|---|---|---|
-//! | `/livox/lidar` | `sensor_msgs/msg/PointCloud2` (`x y z intensity time ring`, `time` in s from the stamp) | `lidar` | frame start `t_k = k / rate` |
+//! | `/livox/lidar` | `sensor_msgs/msg/PointCloud2` (`x y z intensity time ring`, or `x y z time` with `record.point_fields = "xyzt"`; `time` in s from the stamp) | `lidar` | frame start `t_k = k / rate` |
 //! | `/imu/data` | `sensor_msgs/msg/Imu` | `imu` | sample time |
 //! | `/camera/image_raw/compressed` (or `/camera/image_raw`) | `CompressedImage` JPEG (or `Image` mono8) | `camera` | camera clock `τ = t − offset` |
 //! | `/camera/camera_info` | `sensor_msgs/msg/CameraInfo` | `camera` | as the image |
@@ -21,7 +21,7 @@
 //! number of threads.
 
 use super::imu::{simulate_imu, ImuSimulation};
-use super::rig::{ImageRecording, PoseConfig, Rig, ScaleSegment, SimulationTruth, TopicTruth};
+use super::rig::{ImageRecording, PointFields, PoseConfig, Rig, ScaleSegment, SimulationTruth, TopicTruth};
 use super::visual_odometry::{simulate_vo, VoSimulation};
 use super::SimulationError;
 use crate::bag::header::Header;
@@ -190,7 +190,16 @@ pub fn simulate_recording<W: Write + Seek>(
     bag.write(topics::TF_STATIC, ns(clock), &static_tf).map_err(err)?;
 
     let mut counts = [0usize; 8];
-    let fields: Vec<(&str, u8)> = vec![("x", 7), ("y", 7), ("z", 7), ("intensity", 7), ("time", 7), ("ring", 4)];
+    let fields: Vec<(&str, u8)> = match cfg.record.point_fields {
+        PointFields::Full => vec![("x", 7), ("y", 7), ("z", 7), ("intensity", 7), ("time", 7), ("ring", 4)],
+        PointFields::Xyzt => vec![("x", 7), ("y", 7), ("z", 7), ("time", 7)],
+    };
+    // Coordinates rounded to a binary step (see `RecordConfig::point_resolution_m`).
+    let quantum = (cfg.record.point_resolution_m > 0.0).then(|| cfg.record.point_resolution_m.log2().floor().exp2());
+    let quantize = |v: f32| match quantum {
+        Some(q) => ((f64::from(v) / q).round() * q) as f32,
+        None => v,
+    };
     let (point_fields, point_step): (Vec<PointField>, u32) = PointField::packed(&fields);
     let mut truth_lidar =
         Trajectory { frame_id: Some("world".into()), child_frame_id: Some("lidar".into()), ..Default::default() };
@@ -212,7 +221,7 @@ pub fn simulate_recording<W: Write + Seek>(
                     let mut r = rng(seed, streams::LIDAR_FRAME + k);
                     let frame = rig.lidar.scan(&rig.scene, *k, t_k, &lidar_pose, &mut r);
                     let cloud = PointCloud {
-                        points: frame.points.iter().map(|p| p.cast::<f64>()).collect(),
+                        points: frame.points.iter().map(|p| p.map(quantize).cast::<f64>()).collect(),
                         channels: vec![
                             Channel {
                                 name: "intensity".into(),

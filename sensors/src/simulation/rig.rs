@@ -104,11 +104,37 @@ pub struct RecordConfig {
     pub jpeg_quality: u8,
     /// Wall-clock stamp of the recording's start, seconds since the Unix epoch.
     pub clock_start_s: f64,
+    /// The PointCloud2 fields: `full` (`x y z intensity time ring`) or `xyzt` (`x y z time`,
+    /// 16 bytes a point: what the odometry needs, for small recordings).
+    pub point_fields: PointFields,
+    /// When > 0, point coordinates are rounded to the binary step `2^⌊log2 r⌋` metres (e.g.
+    /// 0.001 → 2⁻¹⁰ m = 0.98 mm), below the range noise; the zeroed low mantissa bits make the
+    /// zstd chunks smaller (the scans of a 30 s, 1000-point walk: 3.6 MB → 2.9 MB with `xyzt`;
+    /// 4.6 MB with `full` fields unrounded). 0 stores the simulated values.
+    pub point_resolution_m: f64,
+}
+
+/// Which fields the simulated PointCloud2 messages carry.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PointFields {
+    /// `x y z intensity time` (float32) and `ring` (uint16).
+    #[default]
+    Full,
+    /// `x y z time` (float32).
+    Xyzt,
 }
 
 impl Default for RecordConfig {
     fn default() -> Self {
-        Self { point_clouds_every: 1, images: ImageRecording::Jpeg, jpeg_quality: 85, clock_start_s: 1.7e9 }
+        Self {
+            point_clouds_every: 1,
+            images: ImageRecording::Jpeg,
+            jpeg_quality: 85,
+            clock_start_s: 1.7e9,
+            point_fields: PointFields::Full,
+            point_resolution_m: 0.0,
+        }
     }
 }
 
@@ -185,6 +211,10 @@ impl SimulationConfig {
         }
         if !(1..=100).contains(&self.record.jpeg_quality) {
             return Err(SimulationError::config("record.jpeg_quality", "1 to 100", self.record.jpeg_quality));
+        }
+        let r = self.record.point_resolution_m;
+        if !(r.is_finite() && (0.0..=0.1).contains(&r)) {
+            return Err(SimulationError::config("record.point_resolution_m", "metres in [0, 0.1]", r));
         }
         if !(self.record.clock_start_s.is_finite() && self.record.clock_start_s >= 0.0) {
             return Err(SimulationError::config("record.clock_start_s", "seconds ≥ 0", self.record.clock_start_s));
