@@ -411,7 +411,7 @@ pub fn run_lio_on_bag(
             lost_run = 0;
         }
         let speed = e.state.velocity.norm();
-        if !(speed <= s.max_speed_mps) {
+        if speed.is_nan() || speed > s.max_speed_mps {
             return Err(odo_err(LioError::Diverged {
                 stamp_s: frame.stamp_s,
                 reason: format!("speed {speed:.1} m/s above the limit {} m/s", s.max_speed_mps),

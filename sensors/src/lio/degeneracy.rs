@@ -118,14 +118,9 @@ impl DegeneracySummary {
                 s.translation_weak[f.translation.axis()] += 1;
             }
         }
-        let median = |mut v: Vec<f64>| {
-            if v.is_empty() {
-                return 0.0;
-            }
-            v.sort_by(f64::total_cmp);
-            v[v.len() / 2]
-        };
-        s.translation_ratio_median = median(frames.iter().map(|f| f.translation.ratio()).collect());
+        let mut ratios: Vec<f64> = frames.iter().map(|f| f.translation.ratio()).collect();
+        ratios.sort_by(f64::total_cmp);
+        s.translation_ratio_median = ratios.get(ratios.len() / 2).copied().unwrap_or(0.0);
         s
     }
 
