@@ -8,6 +8,8 @@
 //! * [`pointcloud`]: PCD and PLY point clouds.
 //! * [`kitti_object`]: KITTI object-detection frames (scan, image, calibration) in rigcal's terms.
 //! * [`bag`]: MCAP (and ROS 2 sqlite) recordings with ROS 2 CDR messages.
+//! * [`checkerboard_detection`]: checkerboard inner corners in an image, in board order;
+//!   [`board_segmentation`]: the board's returns in a LiDAR cloud.
 //! * [`simulation`]: the rig simulator (scenes, motion, LiDAR, IMU, camera, visual odometry).
 //! * [`sensor`]: the [`Sensor`] plugin trait; [`plugins`]: LiDAR, camera, IMU, pose source;
 //!   [`source`]: where a trajectory comes from; [`problem`]: the [`CalibrationProblem`] they fill.
@@ -16,6 +18,8 @@
 //! (`rigcal-engine`). Layering: `rigcal → rigcal-sensors → rigcal-factors → rigcal-engine`.
 
 pub mod bag;
+pub mod board_segmentation;
+pub mod checkerboard_detection;
 pub mod error;
 pub mod imu;
 pub mod kitti_object;

@@ -13,6 +13,8 @@
 //! * [`sliding_window`]: the extrinsic estimated online over a moving window, old camera poses
 //!   marginalized into a prior.
 //! * [`config_run`]: every pair of a TOML config through the pipeline; result files and report.
+//! * [`target_based`]: the target-based (checkerboard) calibration: corners + PnP, LiDAR board
+//!   plane, closed form from the planes, joint LM, covariance.
 //! * [`truth_check`]: the estimate against a simulated recording's `truth.json`.
 //! * [`input_checks`]: the checks of input trajectories shared by the entry points.
 
@@ -22,6 +24,7 @@ pub mod input_checks;
 pub mod pipeline;
 pub mod refine;
 pub mod sliding_window;
+pub mod target_based;
 pub mod time_offset;
 pub mod trajectory_fusion;
 pub mod truth_check;

@@ -56,6 +56,7 @@ pub fn default_config(scene: SceneConfig, lidar: LidarConfig, duration_s: f64, s
         lidar_odometry: VoConfig::default(),
         extrinsics: ExtrinsicsConfig::default(),
         record: RecordConfig::default(),
+        board: None,
     }
 }
 

@@ -8,12 +8,14 @@
 //!
 //! * [`scene`]: garage and corridor scenes as primitives, ray casting, surface texture.
 //! * [`lidar`]: Livox-Horizon-like non-repetitive and spinning multi-line scan models.
+//! * [`board`]: a checkerboard calibration target presented at a sequence of poses.
 //! * [`camera`]: pinhole image rendering with distortion, low light and low texture.
 //! * [`motion`]: smooth handheld walking and planar ground-robot motion.
 //! * [`imu`]: 200 Hz IMU with white noise and bias random walk.
 //! * [`visual_odometry`]: the camera's VO trajectory with drift, scale, losses and relocalization.
 //! * [`error`]: the simulator's error type, [`SimulationError`].
 
+pub mod board;
 pub mod camera;
 pub mod error;
 pub mod imu;

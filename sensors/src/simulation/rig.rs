@@ -12,6 +12,7 @@
 //! ([`super::visual_odometry`]) with a metric scale: drift along the distance travelled plus
 //! small per-pose jitter (`[lidar_odometry]`).
 
+use super::board::BoardConfig;
 use super::camera::{CameraConfig, CameraRenderer};
 use super::imu::ImuConfig;
 use super::lidar::{LidarConfig, LidarModel};
@@ -157,6 +158,9 @@ pub struct SimulationConfig {
     /// Recording options.
     #[serde(default)]
     pub record: RecordConfig,
+    /// A checkerboard presented to the still rig before the motion (`[board]`; none by default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub board: Option<BoardConfig>,
 }
 
 /// The models a [`SimulationConfig`] describes, checked and built.
@@ -192,6 +196,9 @@ impl SimulationConfig {
         let imu_lidar = self.extrinsics.imu_lidar.to_se3("extrinsics.T_imu_lidar")?;
         let lidar_camera = self.extrinsics.lidar_camera.to_se3("extrinsics.T_lidar_camera")?;
         self.imu.validate()?;
+        if let Some(board) = &self.board {
+            board.validate()?;
+        }
         self.visual_odometry.validate().map_err(|e| e.under("visual_odometry"))?;
         self.lidar_odometry.validate().map_err(|e| e.under("lidar_odometry"))?;
         let scene = Scene::build(&self.scene, self.seed)?;
