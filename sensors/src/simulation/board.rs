@@ -331,10 +331,10 @@ pub fn board_poses(
     let centre = config.centre();
     let (w, h) = (f64::from(image_size.0), f64::from(image_size.1));
     let mut poses = Vec::with_capacity(n);
-    for k in 0..n {
+    for (k, &slot_k) in slots.iter().enumerate() {
         let mut found = None;
         for _ in 0..MAX_POSE_TRIES {
-            let slot = (slots[k] as f64 + rng.random_range(0.25..0.75)) / n as f64;
+            let slot = (slot_k as f64 + rng.random_range(0.25..0.75)) / n as f64;
             let d = d_lo + (d_hi - d_lo) * slot;
             let angle = std::f64::consts::TAU * k as f64 / n as f64 + phase;
             let tilt = config.max_tilt_deg.to_radians() * rng.random_range(0.5..1.0);
