@@ -274,7 +274,7 @@ pub fn calibrate_target_based(
     }
     let e = scatter.symmetric_eigenvalues();
     let spread = e.min() / e.max();
-    if !(spread >= settings.min_normal_spread) {
+    if spread.is_nan() || spread < settings.min_normal_spread {
         return Err(TargetError::Degenerate { usable: usable.len(), spread, min: settings.min_normal_spread });
     }
     let cam_planes: Vec<Plane> = usable.iter().map(|u| u.camera_plane).collect();
