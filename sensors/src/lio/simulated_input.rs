@@ -57,6 +57,7 @@ pub fn default_config(scene: SceneConfig, lidar: LidarConfig, duration_s: f64, s
         lidar_odometry: VoConfig::ideal_metric(10.0),
         extrinsics: ExtrinsicsConfig::default(),
         record: RecordConfig::default(),
+        board: None,
     }
 }
 
