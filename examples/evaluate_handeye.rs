@@ -111,16 +111,19 @@ fn main() {
                 scale: None,
                 offset: 0.0,
                 metric,
-                expect_weak: name.starts_with("KITTI"),
+                // KITTI drives on a plane (the vertical lever arm is unobservable); fr1_xyz
+                // moves along the axes with little rotation, and its 14 mono key-frame pairs
+                // (5 consistent) cannot determine the translation.
+                expect_weak: name.starts_with("KITTI") || name.contains("fr1_xyz ORB-SLAM2 mono"),
                 time_offset_known: false,
             }),
             Err(e) => eprintln!("{name}: {e}"),
         }
     }
-    println!("| case | mode | rot. error (°) | trans. error (mm) | scale error (%) | δ error (ms) | δ σ (ms) | 3σ rot / trans (°, mm) | weak flagged | inliers | time (s) |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| case | mode | rot. error (°) | trans. error (mm) | observable (mm) | scale error (%) | δ error (ms) | δ σ (ms) | 3σ rot / trans (°, mm) | weak flagged | inliers | cov. × | time (s) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     // Optional filters: `-- [--case SUBSTRING] [--mode two-stage|joint|sliding-window]`;
-    // `--vectors` prints each error's direction (stderr).
+    // `--vectors` prints each error's direction (stderr); `--known-offset` fixes δ at its truth.
     let args: Vec<String> = std::env::args().collect();
     let arg = |flag: &str| args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).cloned();
     let (case_filter, mode_filter) = (arg("--case"), arg("--mode"));
@@ -130,9 +133,9 @@ fn main() {
             .filter(|m| mode_filter.as_ref().is_none_or(|f| m.to_string() == *f))
         {
             let settings = PipelineSettings {
-                camera_metric: case.metric,
+                camera_metric: case.metric && !args.iter().any(|a| a == "--estimate-scale"),
                 mode,
-                time_offset: if case.time_offset_known {
+                time_offset: if case.time_offset_known || args.iter().any(|a| a == "--known-offset") {
                     TimeOffsetMode::Fixed(case.offset)
                 } else {
                     TimeOffsetMode::Auto { center_s: 0.0, range_s: 0.15 }
@@ -163,6 +166,13 @@ fn main() {
                     let scale =
                         case.scale.map(|s| format!("{:.3}", 100.0 * (r.scales[0] / s - 1.0))).unwrap_or("–".into());
                     let (sr, st) = r.three_sigma();
+                    // The translation error without its components along the weak (held)
+                    // axes: what the data determine.
+                    let mut observable_error = r.extrinsic.translation - case.truth.translation;
+                    for w in r.weak.iter().filter(|w| !w.rotation) {
+                        let a = nalgebra::Vector3::from(w.axis_lidar).normalize();
+                        observable_error -= a * a.dot(&observable_error);
+                    }
                     let weak: Vec<String> = r
                         .weak
                         .iter()
@@ -179,11 +189,12 @@ fn main() {
                     let flag = if weak.is_empty() { "no".to_string() } else { weak.join(", ") };
                     let flag_ok = if r.weak.is_empty() != case.expect_weak { "" } else { " (UNEXPECTED)" };
                     println!(
-                        "| {} | {} | {:.4} | {:.2} | {} | {:.2} | {} | {:.3} / {:.1} | {}{} | {}/{} | {:.2} |",
+                        "| {} | {} | {:.4} | {:.2} | {:.2} | {} | {:.2} | {} | {:.3} / {:.1} | {}{} | {}/{} | {:.1} | {:.2} |",
                         case.name,
                         mode,
                         e.rotation_deg,
                         1000.0 * e.translation_m,
+                        1000.0 * observable_error.norm(),
                         scale,
                         1000.0 * (r.time_offset - case.offset),
                         r.time_offset_std.map(|s| format!("{:.2}", 1000.0 * s)).unwrap_or("–".into()),
@@ -193,10 +204,11 @@ fn main() {
                         flag_ok,
                         r.inliers,
                         r.pairs,
+                        r.covariance_inflation,
                         secs
                     );
                 }
-                Err(e) => println!("| {} | {} | error: {e} | | | | | | | | {:.2} |", case.name, mode, secs),
+                Err(e) => println!("| {} | {} | error: {e} | | | | | | | | | | {:.2} |", case.name, mode, secs),
             }
         }
     }

@@ -52,7 +52,9 @@
 //! `(R_X, t_X)`; each segment's `λ_k` is the median over its pairs of the least-squares `λ` of
 //! one pair; a pair is an inlier when its rotation residual `∠(α_i, R_X β_i)`-style
 //! `‖Log(R_Aiᵀ R_X R_Bi R_Xᵀ)‖` and translation residual
-//! `‖(R_Ai − I) t_X + t_Ai − λ_k R_X t_Bi‖` are below the thresholds. The largest consensus set
+//! `‖(R_Ai − I) t_X + t_Ai − λ_k R_X t_Bi‖` are below the thresholds; the translation threshold
+//! grows with the pair's LiDAR travel (`translation_threshold + translation_threshold_per_metre ·
+//! ‖t_Ai‖`), as odometry errors grow with distance. The largest consensus set
 //! is refit with the closed form. The random generator is seeded: same input, same result.
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
@@ -481,8 +483,13 @@ pub struct RansacOptions {
     pub angle_tolerance: f64,
     /// Inlier threshold on the rotation residual, radians.
     pub rotation_threshold: f64,
-    /// Inlier threshold on the translation residual, metres.
+    /// Inlier threshold on the translation residual, metres, for a pair that does not move.
     pub translation_threshold: f64,
+    /// Growth of the translation threshold with the pair's LiDAR travel `‖t_A‖` (metres per
+    /// metre): a pair's threshold is `translation_threshold + translation_threshold_per_metre ·
+    /// ‖t_A‖`. Odometry errors grow with the distance travelled (KITTI's relative-error metric),
+    /// so a fixed threshold keeps the slow pairs of a car and rejects every fast one.
+    pub translation_threshold_per_metre: f64,
     /// Maximum number of samples.
     pub max_iterations: usize,
     /// Stop early once this confidence of having drawn an outlier-free sample is reached.
@@ -498,6 +505,7 @@ impl Default for RansacOptions {
             angle_tolerance: 1.0f64.to_radians(),
             rotation_threshold: 1.0f64.to_radians(),
             translation_threshold: 0.05,
+            translation_threshold_per_metre: 0.02,
             max_iterations: 500,
             confidence: 0.999,
             seed: 0x5eed,
@@ -596,10 +604,12 @@ pub fn solve_hand_eye_ransac(pairs: &[MotionPair], options: &RansacOptions) -> R
             let k = if cf.estimate_scale { p.segment } else { 0 };
             let Some(lambda) = lambdas[k].filter(|l| *l > 0.0) else { continue };
             let (er, et) = pair_residuals(p, &x, 1.0 / lambda);
-            if er < options.rotation_threshold && et < options.translation_threshold {
+            let t_threshold =
+                options.translation_threshold + options.translation_threshold_per_metre * p.lidar.translation.norm();
+            if er < options.rotation_threshold && et < t_threshold {
                 inliers[i] = true;
                 count += 1;
-                score += (er / options.rotation_threshold).powi(2) + (et / options.translation_threshold).powi(2);
+                score += (er / options.rotation_threshold).powi(2) + (et / t_threshold).powi(2);
             }
         }
         let better = match &best {

@@ -14,11 +14,13 @@
 //!   marginalized into a prior.
 //! * [`config_run`]: every pair of a TOML config through the pipeline; result files and report.
 //! * [`truth_check`]: the estimate against a simulated recording's `truth.json`.
+//! * `keyframes`: camera key frames along the VO chains (fusion and sliding window).
 //! * [`input_checks`]: the checks of input trajectories shared by the entry points.
 
 pub mod association;
 pub mod config_run;
 pub mod input_checks;
+mod keyframes;
 pub mod pipeline;
 pub mod refine;
 pub mod sliding_window;

@@ -219,6 +219,10 @@ pub struct PipelineResult {
     /// Every motion pair's hand-eye residual at the final estimate, with its RANSAC and χ²
     /// verdicts, in time order, for the report.
     pub pair_residuals: Vec<PairResidual>,
+    /// The factor the covariance was multiplied by because the residuals show more noise than
+    /// configured (variance factor) and errors correlated in time (correlation factor), ≥ 1
+    /// ([`super::refine`]); joint and sliding-window modes take the raw hand-eye problem's.
+    pub covariance_inflation: f64,
 }
 
 /// One motion pair's hand-eye residual `A X` against `X B` at the final `X` and scale.
@@ -465,6 +469,7 @@ pub fn calibrate_trajectories(
             s2[(i, i)] = scale0 * scale0;
         }
         rs.camera_pose_covariance = settings.refine.camera_pose_covariance.component_mul(&s2);
+        rs.camera_scale_hint = scale0;
     }
     let lidar_cov = lidar.covariances.as_deref();
     let refined: Refined = refine(
@@ -525,6 +530,7 @@ pub fn calibrate_trajectories(
         warnings,
         time_offset_curve,
         pair_residuals: Vec::new(),
+        covariance_inflation: refined.variance_factor * refined.correlation_factor,
     };
     let fusion_input = |holds| FusionInput {
         lidar: &lidar_snippet,
@@ -577,15 +583,20 @@ pub fn calibrate_trajectories(
             weak.extend(stage2.weak.iter().cloned());
             // The scales stay the hand-eye ones: the fusion's are biased low by noisy VO steps
             // (errors in variables; see NOTES.md).
+            // The fused trajectory contains the LiDAR prior, so its residuals understate the
+            // raw data's noise and correlation: the larger of the two inflations is kept.
+            let k1 = base.covariance_inflation;
+            let k2 = stage2.variance_factor * stage2.correlation_factor;
             PipelineResult {
                 extrinsic: stage2.extrinsic,
-                covariance: stage2.covariance,
+                covariance: stage2.covariance * (k1 / k2).max(1.0),
                 inliers: stage2.inliers.iter().filter(|&&b| b).count(),
                 vo_factors: fused.vo_factors,
                 vo_outliers: fused.vo_outliers,
                 weak,
                 observability_threshold: rs2.observability_threshold,
                 information_eigenvalues: stage2.information_eigenvalues,
+                covariance_inflation: k1.max(k2),
                 ..base
             }
         }
@@ -645,6 +656,24 @@ pub fn calibrate_trajectories(
             }
         }
     };
+    if matches!(settings.mode, Mode::Joint | Mode::SlidingWindow) {
+        // Their covariance comes from the configured noise alone: scale it by what the raw
+        // hand-eye residuals show (variance and correlation factors).
+        let k = result.covariance_inflation;
+        result.covariance *= k;
+        result.scale_std.iter_mut().for_each(|s| *s *= k.sqrt());
+        if let Some(s) = result.time_offset_std.as_mut() {
+            *s *= k.sqrt();
+        }
+    }
+    if result.covariance_inflation > 4.0 {
+        result.warnings.push(format!(
+            "the covariance is inflated {:.1}× (σ {:.1}×) because the hand-eye residuals are larger than the \
+             configured noise or correlated in time (drifting odometry)",
+            result.covariance_inflation,
+            result.covariance_inflation.sqrt()
+        ));
+    }
     let tau: Vec<(f64, f64)> = index.iter().map(|(i, j)| (assoc.target_stamps[*i], assoc.target_stamps[*j])).collect();
     result.pair_residuals = pair_residuals(
         &pairs,

@@ -69,6 +69,19 @@
 //! is divided by it before the observability test, the covariance multiplied by it, and the
 //! inlier test's threshold scaled by it. It is never used to shrink the covariance (`σ₀² < 1` means the configured
 //! noise is pessimistic, which is kept).
+//!
+//! # Honest uncertainty: drift and correlated errors
+//!
+//! Odometry errors grow with the distance travelled (KITTI's relative-error metric), so a
+//! camera motion's covariance is the two poses' noise plus a drift term over the distance `d`
+//! (metres) it travels: `σ_ω = k_ω d`, `σ_v = k_v d` (`camera_drift_per_metre`, default
+//! 0.005°/m and 1 %). And drift makes the residuals of neighbouring pairs correlated: `n`
+//! correlated pairs carry the information of `n / τ` independent ones, `τ` the integrated
+//! autocorrelation time of the whitened residuals in time order (Geyer's initial positive
+//! sequence; largest over the six components). The covariance is multiplied by
+//! `σ₀² · τ` (`Refined::correlation_factor`; `τ ≥ 1`). Measured on KITTI 00 (ORB-SLAM2 and
+//! S-PTAM against the ground truth): `τ` = 8.5 and 15, the two-stage translation error went from
+//! 7× its 3σ to 1.6×, the joint one to ≤ 1.1×; on the synthetic handheld cases `τ` ≈ 1.1–1.5.
 
 use nalgebra::{DMatrix, Matrix3, Matrix6, Vector6};
 use rigcal_engine::{
@@ -100,6 +113,11 @@ pub struct RefineSettings {
     pub lidar_pose_covariance: Matrix6<f64>,
     /// Per-pose camera noise `[ω; v]` (rad², camera units²).
     pub camera_pose_covariance: Matrix6<f64>,
+    /// Visual-odometry drift: standard deviations added to a camera motion per metre it
+    /// travels, `(rotation rad/m, translation m/m)` (module documentation).
+    pub camera_drift_per_metre: (f64, f64),
+    /// The camera scale (camera units per metre) the drift's metres are converted with.
+    pub camera_scale_hint: f64,
     /// Relative information threshold for weak directions.
     pub observability_threshold: f64,
     /// Share of the information the absolute σ test of weak directions counts (module
@@ -130,6 +148,8 @@ impl Default for RefineSettings {
             robust: Some(RobustKernel::Huber(1.345)),
             lidar_pose_covariance: cov(0.05f64.to_radians(), 0.005),
             camera_pose_covariance: cov(0.1f64.to_radians(), 0.01),
+            camera_drift_per_metre: (0.005f64.to_radians(), 0.01),
+            camera_scale_hint: 1.0,
             observability_threshold: 1e-3,
             observability_information_share: 1.0,
             max_rotation_std: 2.0f64.to_radians(),
@@ -195,6 +215,9 @@ pub struct Refined {
     /// A-posteriori variance factor `σ₀² ≥ 1` from the pairs' whitened residuals (module
     /// documentation); the covariance and the observability test are scaled by it.
     pub variance_factor: f64,
+    /// Correlation factor `τ ≥ 1` of the pairs' residuals in time (module documentation): the
+    /// covariance is multiplied by it (with the variance factor), the observability test not.
+    pub correlation_factor: f64,
     /// Final cost.
     pub final_cost: f64,
     /// Iterations of the last round.
@@ -224,6 +247,21 @@ fn motion_covariance(motion: &SE3, cov_a: &Matrix6<f64>, cov_b: &Matrix6<f64>) -
     let ad = motion.inverse().adjoint();
     let c = ad * cov_a * ad.transpose() + cov_b;
     (c + c.transpose()) * 0.5
+}
+
+/// Covariance of a camera motion `B`: the two poses' noise ([`motion_covariance`]) plus the
+/// VO drift over the distance `d = ‖t_B‖ / s` it travels (`s` the camera scale hint):
+/// `σ_ω = k_ω d` (rad) and `σ_v = k_v d s` (camera units), isotropic.
+fn camera_motion_covariance(b: &SE3, pose_cov: &Matrix6<f64>, settings: &RefineSettings) -> Matrix6<f64> {
+    let mut c = motion_covariance(b, pose_cov, pose_cov);
+    let s = settings.camera_scale_hint.abs().max(f64::MIN_POSITIVE);
+    let d = b.translation.norm() / s;
+    let (kr, kt) = settings.camera_drift_per_metre;
+    for i in 0..3 {
+        c[(i, i)] += (kr * d).powi(2);
+        c[(i + 3, i + 3)] += (kt * d * s).powi(2);
+    }
+    c
 }
 
 /// The inputs of [`refine`].
@@ -281,7 +319,7 @@ fn build_factors(
         let ca = input.camera.pose_at(p.tau_a).map_err(|e| err(e.to_string()))?;
         let cb = input.camera.pose_at(p.tau_b).map_err(|e| err(e.to_string()))?;
         let b = ca.between(&cb);
-        let camera = MeasuredMotion::new(b, motion_covariance(&b, &cam_cov_pose, &cam_cov_pose));
+        let camera = MeasuredMotion::new(b, camera_motion_covariance(&b, &cam_cov_pose, settings));
         let scale = if settings.estimate_scale {
             values.get::<VectorVariable>(scale_key(p.segment)).map(|v| v.0[0]).unwrap_or(1.0)
         } else {
@@ -427,13 +465,67 @@ fn weak_in_block(
     (weak, ev)
 }
 
-/// Whitened χ² of one hand-eye factor at `values` (`None` if it cannot be evaluated).
-fn pair_chi2(f: &HandEyeFactor, values: &Values) -> Option<f64> {
+/// Whitened residual of one hand-eye factor at `values` (`None` if it cannot be evaluated).
+fn whitened_residual(f: &HandEyeFactor, values: &Values) -> Option<Vector6<f64>> {
     let vars: Vec<&dyn Variable> = f.keys().iter().filter_map(|k| values.get_dyn(*k)).collect();
     let mut r = vec![0.0; 6];
     f.evaluate(&vars, &mut r, None).ok()?;
     f.noise_model().whiten(&mut r);
-    Some(r.iter().map(|v| v * v).sum())
+    Some(Vector6::from_column_slice(&r))
+}
+
+/// Whitened χ² of one hand-eye factor at `values` (`None` if it cannot be evaluated).
+fn pair_chi2(f: &HandEyeFactor, values: &Values) -> Option<f64> {
+    whitened_residual(f, values).map(|r| r.norm_squared())
+}
+
+/// The correlation factor `τ ≥ 1` of the pairs' whitened residuals in time order (module
+/// documentation): the largest integrated autocorrelation time of the six components, over the
+/// pairs whose χ² is below `outlier_chi2`; 1 when fewer than 20 such pairs.
+fn correlation_factor(factors: &[HandEyeFactor], pairs: &[PairStamps], values: &Values, outlier_chi2: f64) -> f64 {
+    let mut series: Vec<(f64, Vector6<f64>)> = factors
+        .iter()
+        .zip(pairs)
+        .filter_map(|(f, p)| whitened_residual(f, values).map(|r| (p.tau_a, r)))
+        .filter(|(_, r)| r.norm_squared() < outlier_chi2)
+        .collect();
+    if series.len() < 20 {
+        return 1.0;
+    }
+    series.sort_by(|a, b| a.0.total_cmp(&b.0));
+    (0..6)
+        .map(|c| integrated_autocorrelation_time(&series.iter().map(|(_, r)| r[c]).collect::<Vec<_>>()))
+        .fold(1.0, f64::max)
+}
+
+/// Integrated autocorrelation time `τ = 1 + 2 Σ_k ρ_k` of a series, by Geyer's initial positive
+/// sequence: `τ = 2 Σ_m Γ_m − 1` with `Γ_m = ρ_2m + ρ_2m+1` (`ρ_0 = 1`) summed while positive,
+/// lags up to `n / 4`; at least 1 (negative correlation is not used to shrink a covariance).
+/// `n / τ` is the series' effective number of independent samples.
+fn integrated_autocorrelation_time(x: &[f64]) -> f64 {
+    let n = x.len();
+    if n < 4 {
+        return 1.0;
+    }
+    let mean = x.iter().sum::<f64>() / n as f64;
+    let x: Vec<f64> = x.iter().map(|v| v - mean).collect();
+    let c0: f64 = x.iter().map(|v| v * v).sum();
+    if c0 <= 0.0 || !c0.is_finite() {
+        return 1.0;
+    }
+    let rho = |k: usize| -> f64 { x.iter().zip(&x[k..]).map(|(a, b)| a * b).sum::<f64>() / c0 };
+    let max_lag = n / 4;
+    let mut sum = 0.0;
+    let mut m = 0;
+    while 2 * m + 1 <= max_lag {
+        let gamma = if m == 0 { 1.0 + rho(1) } else { rho(2 * m) + rho(2 * m + 1) };
+        if gamma <= 0.0 {
+            break;
+        }
+        sum += gamma;
+        m += 1;
+    }
+    (2.0 * sum - 1.0).max(1.0)
 }
 
 /// Median of the χ² distribution with 6 degrees of freedom.
@@ -517,6 +609,8 @@ pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined,
         dyn_factors.push(&prior_factor);
     }
     let variance_factor = variance_factor(&factors, &values, keys.len() + 5);
+    let correlation_factor =
+        correlation_factor(&factors, input.pairs, &values, settings.outlier_chi2 * variance_factor);
     let h = information(&dyn_factors, &values, &keys) / variance_factor;
     let info_x = extrinsic_information(&h);
     // Conditional blocks: rotation given translation and vice versa.
@@ -607,7 +701,7 @@ pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined,
     }
     let mut opt = Optimizer::new(&graph, &values, &[], settings.solver.clone())?;
     let marginal = opt.marginal_covariance(&keys)?;
-    let m = &(marginal.matrix.clone() * variance_factor);
+    let m = &(marginal.matrix.clone() * (variance_factor * correlation_factor));
     let covariance = Matrix6::from_fn(|r, c| m[(r, c)]);
     let mut scale_std = Vec::new();
     let mut scales = Vec::new();
@@ -646,7 +740,49 @@ pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined,
         holds,
         information_eigenvalues: (ev_r, ev_t),
         variance_factor,
+        correlation_factor,
         final_cost,
         iterations,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::integrated_autocorrelation_time;
+    use rand::{rngs::StdRng, Rng, SeedableRng};
+
+    fn ar1(rho: f64, n: usize, seed: u64) -> Vec<f64> {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let mut x = 0.0;
+        (0..n)
+            .map(|_| {
+                // Box-Muller.
+                let (u, v): (f64, f64) = (rng.random::<f64>().max(1e-300), rng.random());
+                let e = (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos();
+                x = rho * x + (1.0 - rho * rho).sqrt() * e;
+                x
+            })
+            .collect()
+    }
+
+    #[test]
+    fn white_noise_has_unit_correlation_time() {
+        let tau = integrated_autocorrelation_time(&ar1(0.0, 4000, 1));
+        assert!(tau < 1.3, "τ = {tau}");
+    }
+
+    #[test]
+    fn ar1_correlation_time_matches_its_formula() {
+        // AR(1): ρ_k = ρ^k, τ = (1 + ρ) / (1 − ρ) = 9 for ρ = 0.8.
+        for seed in 0..3 {
+            let tau = integrated_autocorrelation_time(&ar1(0.8, 20000, seed));
+            assert!((tau - 9.0).abs() < 1.5, "seed {seed}: τ = {tau}, expected 9");
+        }
+    }
+
+    #[test]
+    fn anticorrelated_series_is_not_used_to_shrink() {
+        let x: Vec<f64> = (0..1000).map(|i| if i % 2 == 0 { 1.0 } else { -1.0 }).collect();
+        assert_eq!(integrated_autocorrelation_time(&x), 1.0);
+    }
 }

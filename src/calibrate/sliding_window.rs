@@ -46,6 +46,7 @@
 //! ([`Optimizer::marginal_covariance`]), i.e. the information of everything seen so far.
 
 use super::input_checks::check_trajectory;
+use super::keyframes::{select_keyframes, KeyFrames};
 use super::refine::{scale_key, EXTRINSIC_KEY, TIME_OFFSET_KEY};
 use super::trajectory_fusion::camera_pose_key;
 use nalgebra::Matrix6;
@@ -237,47 +238,6 @@ fn check_options(o: &SlidingWindowOptions) -> Result<(), SlidingWindowError> {
     Ok(())
 }
 
-/// The key frames and their VO links.
-struct KeyFrames {
-    /// Index into the camera trajectory of each key frame.
-    source: Vec<usize>,
-    /// `linked[k]`: a VO factor joins key frames `k` and `k + 1`.
-    linked: Vec<bool>,
-}
-
-fn select_keyframes(
-    camera: &Trajectory,
-    segments: &[usize],
-    usable: impl Fn(f64) -> bool,
-    o: &SlidingWindowOptions,
-) -> KeyFrames {
-    let mut source: Vec<usize> = Vec::new();
-    let mut linked: Vec<bool> = Vec::new();
-    // Whether the chain since the last key frame is unbroken (same segment, no gap, usable).
-    let mut chain_ok = false;
-    for i in 0..camera.stamps.len() {
-        let tau = camera.stamps[i];
-        if !usable(tau) {
-            chain_ok = false;
-            continue;
-        }
-        let step_ok = i > 0 && segments[i] == segments[i - 1] && tau - camera.stamps[i - 1] <= o.max_gap_s;
-        chain_ok = chain_ok && step_ok;
-        let take = match source.last() {
-            None => true,
-            Some(&last) => !chain_ok || tau - camera.stamps[last] >= o.keyframe_interval_s - 1e-9,
-        };
-        if take {
-            if !source.is_empty() {
-                linked.push(chain_ok);
-            }
-            source.push(i);
-            chain_ok = true;
-        }
-    }
-    KeyFrames { source, linked }
-}
-
 /// Everything the factor builders need.
 struct Problem<'a> {
     lidar: PoseSnippet,
@@ -449,7 +409,13 @@ pub fn sliding_window_calibration(
         let t = tau + initial_time_offset;
         t - margin >= l0 && t + margin <= l1
     };
-    let keyframes = select_keyframes(camera, segments, usable, options);
+    let keyframes = select_keyframes(
+        &camera.stamps,
+        segments,
+        |i| usable(camera.stamps[i]),
+        options.keyframe_interval_s,
+        options.max_gap_s,
+    );
     if keyframes.source.len() < 3 {
         return Err(SlidingWindowError::Input(format!(
             "only {} camera pose(s) fall inside the LiDAR trajectory ({l0:.3} … {l1:.3} s) at δ = {initial_time_offset} s",

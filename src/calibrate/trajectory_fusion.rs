@@ -38,6 +38,7 @@
 //! computed with the scale) are recomputed at the solution and the problem solved again
 //! (two rounds).
 
+use super::keyframes::{select_keyframes, KeyFrames};
 use super::refine::{scale_key, EXTRINSIC_KEY, TIME_OFFSET_KEY};
 use nalgebra::{DMatrix, Matrix6};
 use rigcal_engine::Factor;
@@ -180,46 +181,6 @@ fn lidar_cov_at(input: &FusionInput, settings: &FusionSettings, t: f64) -> Matri
     }
 }
 
-/// The key frames among the usable camera poses: `source[k]` indexes the camera trajectory,
-/// `linked[k]` says whether a VO factor joins key frames `k` and `k + 1` (every camera step
-/// between them in one VO segment and no longer than `max_gap_s`).
-struct KeyFrames {
-    source: Vec<usize>,
-    linked: Vec<bool>,
-}
-
-/// Key frames at least `keyframe_interval_s` apart along each unbroken VO chain; the first
-/// usable pose after a break (gap, new segment, unusable stretch) always starts a new chain.
-fn select_keyframes(input: &FusionInput, settings: &FusionSettings, usable: &[bool]) -> KeyFrames {
-    let mut source: Vec<usize> = Vec::new();
-    let mut linked: Vec<bool> = Vec::new();
-    // Whether the chain since the last key frame is unbroken.
-    let mut chain_ok = false;
-    for (i, &ok) in usable.iter().enumerate() {
-        if !ok {
-            chain_ok = false;
-            continue;
-        }
-        let tau = input.camera_stamps[i];
-        let step_ok = i > 0
-            && input.segments[i] == input.segments[i - 1]
-            && tau - input.camera_stamps[i - 1] <= settings.max_gap_s;
-        chain_ok = chain_ok && step_ok;
-        let take = match source.last() {
-            None => true,
-            Some(&last) => !chain_ok || tau - input.camera_stamps[last] >= settings.keyframe_interval_s - 1e-9,
-        };
-        if take {
-            if !source.is_empty() {
-                linked.push(chain_ok);
-            }
-            source.push(i);
-            chain_ok = true;
-        }
-    }
-    KeyFrames { source, linked }
-}
-
 /// The factors at the current values (noise propagated there).
 struct Built {
     vo: Vec<VoBetweenFactor>,
@@ -328,7 +289,13 @@ pub fn fuse(input: &FusionInput, settings: &FusionSettings) -> Result<Fused, Fus
             t - margin >= input.lidar.start() && t + margin <= input.lidar.end()
         })
         .collect();
-    let keyframes = select_keyframes(input, settings, &usable);
+    let keyframes = select_keyframes(
+        input.camera_stamps,
+        input.segments,
+        |i| usable[i],
+        settings.keyframe_interval_s,
+        settings.max_gap_s,
+    );
     let used = keyframes.source.clone();
     if used.len() < 3 {
         return Err(FusionError::Input(format!(
