@@ -152,3 +152,38 @@ fn low_excitation_is_flagged_by_every_mode_and_normal_motion_by_none() {
         }
     }
 }
+
+/// Calls of the interrupt hook so far, and the call from which it answers `true`.
+static HOOK_CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+static HOOK_FIRES_AT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(usize::MAX);
+
+fn counting_hook() -> bool {
+    use std::sync::atomic::Ordering::SeqCst;
+    HOOK_CALLS.fetch_add(1, SeqCst) + 1 >= HOOK_FIRES_AT.load(SeqCst)
+}
+
+#[test]
+fn an_interrupt_anywhere_in_the_run_ends_it_as_interrupted() {
+    use rigcal::calibrate::pipeline::{calibrate_trajectories, Mode, PipelineError, PipelineSettings, Stage};
+    use std::sync::atomic::Ordering::SeqCst;
+    let s = Scenario { duration_s: 40.0, scale: 1.7, ..Scenario::handheld(4) };
+    let (lidar, camera) = s.generate();
+    for mode in [Mode::TwoStage, Mode::Joint, Mode::SlidingWindow] {
+        let settings = PipelineSettings { mode, should_stop: counting_hook, ..PipelineSettings::default() };
+        // A full run: the hook is polled by the solvers, far more often than at stage boundaries.
+        HOOK_FIRES_AT.store(usize::MAX, SeqCst);
+        HOOK_CALLS.store(0, SeqCst);
+        let mut stages = 0;
+        calibrate_trajectories(&lidar, &camera, &settings, &mut |_: Stage| stages += 1).unwrap();
+        let total = HOOK_CALLS.load(SeqCst);
+        assert!(total > 3 * stages, "{mode:?}: {total} polls for {stages} stages: the solvers do not poll");
+        // Wherever it fires (a stage boundary or inside a solve), the run says it was interrupted.
+        for k in 1..=8 {
+            let at = 1 + (total - 1) * k / 8;
+            HOOK_FIRES_AT.store(at, SeqCst);
+            HOOK_CALLS.store(0, SeqCst);
+            let r = calibrate_trajectories(&lidar, &camera, &settings, &mut |_| {});
+            assert!(matches!(r, Err(PipelineError::Interrupted)), "{mode:?}, fired at poll {at} of {total}: {r:?}");
+        }
+    }
+}

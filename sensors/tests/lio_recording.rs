@@ -41,7 +41,7 @@ fn config(scene: SceneConfig, duration_s: f64, points: usize) -> SimulationConfi
 fn record(config: &SimulationConfig) -> (Bag, rigcal_sensors::simulation::rig::Rig) {
     let rig = config.build().unwrap();
     let mut w = BagWriter::in_memory(default_options()).unwrap();
-    simulate_recording(&rig, &mut w, Path::new("sim.mcap"), &mut |_| {}).unwrap();
+    simulate_recording(&rig, &mut w, Path::new("sim.mcap"), &mut |_| {}, &|| false).unwrap();
     (Bag::from_bytes(w.into_bytes().unwrap(), "sim.mcap").unwrap(), rig)
 }
 

@@ -345,7 +345,22 @@ fn pose_segments(camera: &Trajectory, jump_factor: f64) -> Vec<usize> {
 
 /// Calibrates `T_lidar_camera` from a LiDAR trajectory (`T_world_lidar`, metric) and a camera
 /// trajectory (`T_c0_camera`, camera units); `progress` is called at the start of each stage.
+/// `settings.should_stop` is polled at every stage boundary and by every solver iteration;
+/// once it answers `true` the run ends with [`PipelineError::Interrupted`].
 pub fn calibrate_trajectories(
+    lidar: &Trajectory,
+    camera: &Trajectory,
+    settings: &PipelineSettings,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<PipelineResult, PipelineError> {
+    match run_stages(lidar, camera, settings, progress) {
+        // A stage stopped by the interrupt fails in its own words; say what happened instead.
+        Err(_) if (settings.should_stop)() => Err(PipelineError::Interrupted),
+        result => result,
+    }
+}
+
+fn run_stages(
     lidar: &Trajectory,
     camera: &Trajectory,
     settings: &PipelineSettings,
@@ -473,6 +488,7 @@ pub fn calibrate_trajectories(
     let camera_snippet = PoseSnippet::new(camera.stamps.clone(), camera.poses.clone())
         .map_err(|e| PipelineError::Input(format!("the camera trajectory: {e}")))?;
     let mut rs = settings.refine.clone();
+    rs.should_stop = settings.should_stop;
     rs.observability_information_share /= settings.association.pairs_per_interval.max(1) as f64;
     rs.estimate_scale = !settings.camera_metric;
     rs.estimate_time_offset = estimate_delta;
@@ -516,6 +532,7 @@ pub fn calibrate_trajectories(
 
     let mut fusion = FusionSettings::new(settings.vo_noise.clone(), settings.refine.lidar_pose_covariance);
     fusion.max_gap_s = settings.association.max_gap_s;
+    fusion.should_stop = settings.should_stop;
     fusion.estimate_scale = !settings.camera_metric;
     fusion.keyframe_interval_s = settings.keyframe_interval_s.0;
     // The refinement's result; each mode replaces what it estimates.
@@ -574,6 +591,7 @@ pub fn calibrate_trajectories(
                 })
                 .collect();
             let mut rs2 = settings.refine.clone();
+            rs2.should_stop = settings.should_stop;
             rs2.observability_information_share = rs.observability_information_share;
             rs2.estimate_scale = false;
             rs2.estimate_time_offset = false;
@@ -646,6 +664,7 @@ pub fn calibrate_trajectories(
             options.holds = refined.holds.clone();
             options.interpolation = settings.association.interpolation;
             options.keyframe_interval_s = settings.keyframe_interval_s.1;
+            options.should_stop = settings.should_stop;
             let updates = sliding_window_calibration(
                 lidar,
                 camera,

@@ -85,7 +85,8 @@
 
 use nalgebra::{DMatrix, Matrix3, Matrix6, Vector6};
 use rigcal_engine::{
-    Factor, FactorGraph, Key, Optimizer, RobustKernel, SolverOptions, Values, Variable, VectorVariable, SE3,
+    EngineError, Factor, FactorGraph, Key, Optimizer, RobustKernel, SolverOptions, Termination, Values, Variable,
+    VectorVariable, SE3,
 };
 use rigcal_factors::directional_prior_se3::DirectionalPriorSE3;
 use rigcal_factors::{HandEyeFactor, HandEyeReference, MeasuredMotion, PoseSnippet, PriorSE3};
@@ -137,6 +138,9 @@ pub struct RefineSettings {
     pub time_margin_s: f64,
     /// Solver options.
     pub solver: SolverOptions,
+    /// Polled once per solver iteration: `true` stops the solve at its last accepted point
+    /// (Ctrl-C; the pipeline passes its own hook and ends the run after the stage).
+    pub should_stop: fn() -> bool,
 }
 
 impl Default for RefineSettings {
@@ -159,6 +163,7 @@ impl Default for RefineSettings {
             outlier_chi2: 16.81,
             time_margin_s: 0.3,
             solver: SolverOptions { function_tolerance: 1e-12, max_iterations: 100, ..SolverOptions::default() },
+            should_stop: || false,
         }
     }
 }
@@ -517,7 +522,7 @@ fn integrated_autocorrelation_time(x: &[f64]) -> f64 {
     let max_lag = n / 4;
     let mut sum = 0.0;
     let mut m = 0;
-    while 2 * m + 1 <= max_lag {
+    while 2 * m < max_lag {
         let gamma = if m == 0 { 1.0 + rho(1) } else { rho(2 * m) + rho(2 * m + 1) };
         if gamma <= 0.0 {
             break;
@@ -567,7 +572,11 @@ fn solve_rounds(
             graph.add(h.clone());
         }
         let mut opt = Optimizer::new(&graph, &values, &[], settings.solver.clone())?;
+        opt.set_interrupt(&settings.should_stop);
         let summary = opt.run()?.clone();
+        if summary.termination == Termination::Interrupted {
+            return Err(EngineError::Interrupted.into());
+        }
         cost = summary.final_cost;
         iterations = summary.iterations;
         values = opt.values();

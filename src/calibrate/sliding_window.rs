@@ -52,7 +52,8 @@ use super::trajectory_fusion::camera_pose_key;
 use nalgebra::Matrix6;
 use rigcal_engine::marginalization::marginalize;
 use rigcal_engine::{
-    EngineError, FactorGraph, Key, MarginalPrior, Optimizer, RobustKernel, SolverOptions, Values, VectorVariable, SE3,
+    EngineError, FactorGraph, Key, MarginalPrior, Optimizer, RobustKernel, SolverOptions, Termination, Values,
+    VectorVariable, SE3,
 };
 use rigcal_factors::directional_prior_se3::DirectionalPriorSE3;
 use rigcal_factors::pose_interpolation::Interpolation;
@@ -93,6 +94,9 @@ pub struct SlidingWindowOptions {
     pub interpolation: Interpolation,
     /// Solver options of each window.
     pub solver: SolverOptions,
+    /// Polled once per solver iteration and before each window: `true` ends the run with
+    /// [`SlidingWindowError::Interrupted`].
+    pub should_stop: fn() -> bool,
 }
 
 impl SlidingWindowOptions {
@@ -113,6 +117,7 @@ impl SlidingWindowOptions {
             holds: Vec::new(),
             interpolation: Interpolation::Geodesic,
             solver: SolverOptions { function_tolerance: 1e-12, max_iterations: 50, ..SolverOptions::default() },
+            should_stop: || false,
         }
     }
 }
@@ -501,7 +506,11 @@ pub fn sliding_window_calibration(
         }
         let graph = problem.graph(first..next, next, prior.as_ref(), &options.holds, &values)?;
         let mut opt = Optimizer::new(&graph, &values, &fixed, options.solver.clone())?;
+        opt.set_interrupt(&options.should_stop);
         let summary = opt.run()?.clone();
+        if summary.termination == Termination::Interrupted {
+            return Err(EngineError::Interrupted.into());
+        }
         opt.update_values(&mut values);
         if options.estimate_time_offset {
             let delta = problem.current(&values).1;

@@ -42,7 +42,10 @@ use super::keyframes::{select_keyframes, KeyFrames};
 use super::refine::{scale_key, EXTRINSIC_KEY, TIME_OFFSET_KEY};
 use nalgebra::{DMatrix, Matrix6};
 use rigcal_engine::Factor;
-use rigcal_engine::{FactorGraph, Key, Optimizer, RobustKernel, SolverOptions, Values, Variable, VectorVariable, SE3};
+use rigcal_engine::{
+    EngineError, FactorGraph, Key, Optimizer, RobustKernel, SolverOptions, Termination, Values, Variable,
+    VectorVariable, SE3,
+};
 use rigcal_factors::directional_prior_se3::DirectionalPriorSE3;
 use rigcal_factors::vo_between::SpeedDependentNoise;
 use rigcal_factors::{LidarPriorReference, LidarTrajectoryPrior, PoseSnippet, VoBetweenFactor};
@@ -78,6 +81,8 @@ pub struct FusionSettings {
     pub outlier_chi2: f64,
     /// Solver options.
     pub solver: SolverOptions,
+    /// Polled once per solver iteration: `true` stops the solve at its last accepted point.
+    pub should_stop: fn() -> bool,
 }
 
 impl FusionSettings {
@@ -95,6 +100,7 @@ impl FusionSettings {
             time_margin_s: 0.2,
             outlier_chi2: 16.81,
             solver: SolverOptions { function_tolerance: 1e-12, max_iterations: 50, ..SolverOptions::default() },
+            should_stop: || false,
         }
     }
 }
@@ -353,7 +359,11 @@ pub fn fuse(input: &FusionInput, settings: &FusionSettings) -> Result<Fused, Fus
     for _round in 0..2 {
         let graph = graph_of(&built, holds);
         let mut opt = Optimizer::new(&graph, &values, &fixed, settings.solver.clone())?;
+        opt.set_interrupt(&settings.should_stop);
         let summary = opt.run()?.clone();
+        if summary.termination == Termination::Interrupted {
+            return Err(EngineError::Interrupted.into());
+        }
         cost = summary.final_cost;
         iterations = summary.iterations;
         values = opt.values();
