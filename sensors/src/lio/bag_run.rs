@@ -70,6 +70,9 @@ pub struct BagLioSettings {
     pub max_speed_mps: f64,
     /// Voxel edge of the scan downsampling (m); `None` keeps [`LioOptions::new`]'s.
     pub scan_voxel_size: Option<f64>,
+    /// The sliding-window smoother behind the filter ([`LioOptions::smoother`]; `None`: the
+    /// filter alone).
+    pub smoother: Option<super::smoother::SmootherOptions>,
 }
 
 impl BagLioSettings {
@@ -88,6 +91,7 @@ impl BagLioSettings {
             max_lost_frames: 10,
             max_speed_mps: 30.0,
             scan_voxel_size: None,
+            smoother: None,
         }
     }
 }
@@ -328,6 +332,7 @@ pub fn run_lio_on_bag(
     if let Some(v) = s.scan_voxel_size {
         options.scan_voxel_size = v;
     }
+    options.smoother = s.smoother.clone();
     let coverage = |message: String| BagLioError::ImuCoverage {
         path: path.clone(),
         imu_topic: s.imu_topic.clone(),
@@ -423,6 +428,12 @@ pub fn run_lio_on_bag(
         index += 1;
         progress(BagLioProgress { frames_done: index, frames_total });
     }
+    lio.finish().map_err(|source| BagLioError::Odometry {
+        path: path.clone(),
+        topic: s.scans_topic.clone(),
+        index: index.saturating_sub(1),
+        source,
+    })?;
     let trajectory = lio.trajectory();
     if trajectory.len() < 2 {
         return Err(BagLioError::TooFewScans { path, topic: s.scans_topic.clone(), frames: trajectory.len() });

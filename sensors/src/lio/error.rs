@@ -99,4 +99,12 @@ pub enum LioError {
         /// What showed it.
         reason: String,
     },
+    /// The sliding-window smoother could not build, solve or marginalize its window.
+    #[error("LIO smoother at the frame of {stamp_s} s: {reason}")]
+    Smoother {
+        /// Reference time of the frame, seconds.
+        stamp_s: f64,
+        /// What failed.
+        reason: String,
+    },
 }

@@ -131,7 +131,7 @@ pub struct PoseSample {
 
 /// The IMU measurement at `t` from time-sorted `samples`: linear interpolation between the two
 /// samples around `t`, the first / last sample outside them (the caller checks the gaps).
-fn measurement_at(samples: &[ImuSample], t: f64) -> (Vector3<f64>, Vector3<f64>) {
+pub(crate) fn measurement_at(samples: &[ImuSample], t: f64) -> (Vector3<f64>, Vector3<f64>) {
     let j = samples.partition_point(|s| s.stamp <= t);
     if j == 0 {
         let s = &samples[0];

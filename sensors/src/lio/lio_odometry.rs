@@ -44,13 +44,20 @@
 //! `Σ = Ad(T_imu_lidar⁻¹) G P_pose Gᵀ Ad(T_imu_lidar⁻¹)ᵀ` with `G = diag(I, Rᵀ)` (the world
 //! position error `δp` is `R v` in the body-frame tangent).
 //!
-//! This is a filter, not the sliding-window smoother with marginalization that issue 7 asks for:
-//! each frame's estimate is final once made.
+//! # Smoother
+//!
+//! With [`LioOptions::smoother`] set, step 3 is followed by the sliding-window smoother
+//! ([`super::smoother`]): the frame enters the window at the filter's posterior, the window is
+//! solved on the engine, and the filter continues from (and the map is built at) the smoothed
+//! newest state (the filter keeps its own covariance). A frame's estimate is final, with the
+//! smoother's marginal covariance, when it leaves the window ([`LioOdometry::finish`] gives the
+//! frames still in it theirs). Without it (the default) each filter estimate is final.
 
 use super::deskew::deskew;
 use super::error::LioError;
 use super::imu_propagation::{block, propagate, ImuNoise, LioState, Matrix15, PoseSample, Vector15};
 use super::local_map::{LocalMap, LocalMapOptions, Plane};
+use super::smoother::{RegistrationSettings, Smoother, SmootherOptions};
 use super::voxel_downsample::voxel_downsample;
 use crate::simulation::lidar::LidarFrame;
 use crate::{ImuSample, Trajectory};
@@ -99,6 +106,8 @@ pub struct LioOptions {
     pub translation_tolerance: f64,
     /// Fewer correspondences than this: the frame keeps the IMU prediction.
     pub min_correspondences: usize,
+    /// The sliding-window smoother behind the filter (`None`: the filter alone).
+    pub smoother: Option<SmootherOptions>,
 }
 
 impl LioOptions {
@@ -121,6 +130,7 @@ impl LioOptions {
             rotation_tolerance: 1e-4,
             translation_tolerance: 1e-3,
             min_correspondences: 30,
+            smoother: None,
         }
     }
 
@@ -171,6 +181,9 @@ impl LioOptions {
                 value: format!("{:?}", n.gravity),
             });
         }
+        if let Some(s) = &self.smoother {
+            s.validate()?;
+        }
         self.local_map.validate()
     }
 }
@@ -214,6 +227,7 @@ pub struct LioOdometry {
     map: LocalMap,
     last_frame: Option<f64>,
     estimates: Vec<FrameEstimate>,
+    smoother: Option<Smoother>,
 }
 
 impl LioOdometry {
@@ -229,7 +243,29 @@ impl LioOdometry {
             return Err(LioError::NonFinite { what: "initial state", stamp_s: time_s });
         }
         let map = LocalMap::new(options.local_map.clone())?;
-        Ok(Self { options, state, covariance, time: time_s, imu: Vec::new(), map, last_frame: None, estimates: vec![] })
+        let smoother = match &options.smoother {
+            Some(s) => {
+                let registration = RegistrationSettings {
+                    point_sigma: options.point_sigma,
+                    huber_k: options.huber_k,
+                    max_residual: options.max_residual,
+                    min_correspondences: options.min_correspondences,
+                };
+                Some(Smoother::new(s.clone(), registration, options.noise, options.max_imu_gap_s)?)
+            }
+            None => None,
+        };
+        Ok(Self {
+            options,
+            state,
+            covariance,
+            time: time_s,
+            imu: Vec::new(),
+            map,
+            last_frame: None,
+            estimates: vec![],
+            smoother,
+        })
     }
 
     /// The options.
@@ -350,6 +386,16 @@ impl LioOdometry {
             self.update(&prior, &p_prior, &scan, t_s)?
         };
 
+        // 3b. Smoother: the window moves the newest state and the older frames' estimates.
+        let state = match self.smoother.as_mut() {
+            Some(smoother) => {
+                let step = smoother.add_frame(t_e, &state, &covariance, scan.clone(), &self.imu, &self.map)?;
+                apply_smoother_step(&mut self.estimates, &step, &o.imu_lidar);
+                step.window.last().map_or(state, |(_, s)| *s)
+            }
+            None => state,
+        };
+
         // 4. Map.
         let to_map: Vec<Vector3<f64>> = voxel_downsample(&deskewed, o.map_insert_voxel_size)
             .iter()
@@ -361,16 +407,11 @@ impl LioOdometry {
         }
 
         // Output.
-        let r_t = state.rotation.matrix().transpose();
-        let mut g = Matrix6::identity();
-        g.fixed_view_mut::<3, 3>(3, 3).copy_from(&r_t);
-        let p_pose: Matrix6<f64> = covariance.fixed_view::<6, 6>(0, 0).into_owned();
-        let ad = o.imu_lidar.inverse().adjoint();
-        let cov_lidar = ad * g * p_pose * g.transpose() * ad.transpose();
+        let cov_lidar = lidar_pose_covariance(&covariance, &state.rotation, &o.imu_lidar);
         let estimate = FrameEstimate {
             stamp_s: t_e,
             world_lidar: state.pose().compose(&o.imu_lidar),
-            covariance: 0.5 * (cov_lidar + cov_lidar.transpose()),
+            covariance: cov_lidar,
             state,
             state_covariance: covariance,
             raw_points: frame.points.len(),
@@ -391,6 +432,24 @@ impl LioOdometry {
         let last = self.estimates.last_mut().expect("just pushed");
         last.seconds = start.elapsed().as_secs_f64();
         Ok(last)
+    }
+
+    /// Gives the frames still in the smoother's window their smoother covariance (call once
+    /// after the last frame; nothing to do without a smoother).
+    pub fn finish(&mut self) -> Result<(), LioError> {
+        let Some(smoother) = &self.smoother else { return Ok(()) };
+        for (index, cov) in smoother.window_covariances()? {
+            if let Some(e) = self.estimates.get_mut(index as usize) {
+                e.state_covariance = cov;
+                e.covariance = lidar_pose_covariance(&cov, &e.state.rotation, &self.options.imu_lidar);
+            }
+        }
+        Ok(())
+    }
+
+    /// The smoother, when enabled.
+    pub fn smoother(&self) -> Option<&Smoother> {
+        self.smoother.as_ref()
     }
 
     /// The iterated update (step 3 of the module documentation): posterior state, covariance,
@@ -469,5 +528,35 @@ impl LioOdometry {
         }
         let cov = a.cholesky().ok_or(LioError::Singular { stamp_s: t_s })?.inverse();
         Ok((x, 0.5 * (cov + cov.transpose()), used, iterations, information))
+    }
+}
+
+/// The covariance of `T_world_lidar` (`[ω; v]`, right perturbation) from the 15×15 filter error
+/// state covariance (see "Output covariance" in the module documentation).
+fn lidar_pose_covariance(covariance: &Matrix15, rotation: &SO3, imu_lidar: &SE3) -> Matrix6<f64> {
+    let mut g = Matrix6::identity();
+    g.fixed_view_mut::<3, 3>(3, 3).copy_from(&rotation.matrix().transpose());
+    let p_pose: Matrix6<f64> = covariance.fixed_view::<6, 6>(0, 0).into_owned();
+    let ad = imu_lidar.inverse().adjoint();
+    let c = ad * g * p_pose * g.transpose() * ad.transpose();
+    0.5 * (c + c.transpose())
+}
+
+/// Moves the estimates of the frames in the smoother's window (all but the newest, not pushed
+/// yet) to their smoothed states, and gives the frame that left the window its covariance.
+fn apply_smoother_step(estimates: &mut [FrameEstimate], step: &super::smoother::SmootherStep, imu_lidar: &SE3) {
+    for (index, state) in &step.window {
+        if let Some(e) = estimates.get_mut(*index as usize) {
+            e.state = *state;
+            e.world_lidar = state.pose().compose(imu_lidar);
+        }
+    }
+    if let Some(f) = &step.finalized {
+        if let Some(e) = estimates.get_mut(f.index as usize) {
+            e.state = f.state;
+            e.world_lidar = f.state.pose().compose(imu_lidar);
+            e.state_covariance = f.state_covariance;
+            e.covariance = lidar_pose_covariance(&f.state_covariance, &f.state.rotation, imu_lidar);
+        }
     }
 }

@@ -17,13 +17,16 @@
 //! * [`degeneracy`]: weak registration directions (e.g. along a corridor), per frame and summed.
 //! * [`bag_run`]: the odometry on a recording's PointCloud2 scans and Imu messages.
 //! * [`simulated_input`]: LIO input from the rig simulator, for tests and benchmarks.
+//! * [`smoother`]: the optional sliding-window smoother on the engine behind the filter (IMU
+//!   preintegration, bias random walk and scan-to-map factors over the last `N` frames, the
+//!   oldest marginalized into a prior), enabled by [`LioOptions::smoother`].
 //!
 //! Frames and conventions follow DESIGN.md: `T_a_b` maps points of b into a, tangents `[ω; v]`
 //! with right perturbation, metres, radians, seconds. The trajectory is a
 //! [`crate::Trajectory`] (write it with [`crate::trajectory::write_tum`]).
 //!
-//! Not here yet: the sliding-window smoother on the engine (ImuFactor + ICP factor + bias random
-//! walk, marginalization into a `MarginalPrior`); the filter's estimates are final per frame.
+//! Without the smoother the filter's estimates are final per frame; with it, a frame's estimate
+//! is final when it leaves the smoother's window.
 
 pub mod bag_run;
 pub mod degeneracy;
@@ -35,6 +38,7 @@ pub mod lio_odometry;
 pub mod local_map;
 pub mod metrics;
 pub mod simulated_input;
+pub mod smoother;
 pub mod voxel_downsample;
 
 pub use bag_run::{run_lio_on_bag, BagLioError, BagLioProgress, BagLioRun, BagLioSettings};
@@ -46,3 +50,4 @@ pub use lio_odometry::{FrameEstimate, LioOdometry, LioOptions};
 pub use local_map::{LocalMap, LocalMapOptions};
 pub use metrics::{evaluate, OdometryErrors};
 pub use simulated_input::{simulate_lio_input, SimulatedLioInput};
+pub use smoother::{Smoother, SmootherOptions, SmootherStep};
