@@ -22,7 +22,8 @@
 //!
 //! # The poses
 //!
-//! The rig stands still at its pose at the start of the motion, `T_world_camera` fixed. Pose `k`
+//! The rig stands still (in `rigcal simulate`: at its pose at the end of the motion, from
+//! [`SESSION_PAUSE_S`] after it), `T_world_camera` fixed. Pose `k`
 //! of `n` (`n = poses ≥ 6`) places the plate's centre at distance `d_k` in front of the camera
 //! (`d_k` spread evenly over `distance_m = [d_min, d_max]` in a shuffled order, each with a small
 //! random jitter) at a small random bearing (the board stays inside both fields of view), and
@@ -37,10 +38,11 @@
 //! # The session
 //!
 //! Pose `k` is held over `[t₀ + k·hold_s, t₀ + (k+1)·hold_s)` on the LiDAR clock (`t₀` the
-//! motion's start). The camera takes one image at the middle of the hold, rendered by the
+//! session's start). The camera takes one image at the middle of the hold, rendered by the
 //! [`CameraRenderer`] (distortion, noise, low light as configured); the LiDAR records
-//! `lidar_frames_per_pose` consecutive frames from the hold's start (range noise and dropouts as
-//! configured), accumulated in the LiDAR frame (exact: the rig is still). The camera stamp is on
+//! `lidar_frames_per_pose` consecutive frames centred on the hold's middle (they must fit in
+//! the hold; range noise and dropouts as configured), kept as frames and accumulated in the
+//! LiDAR frame (exact: the rig is still). The camera stamp is on
 //! the camera clock, `t_camera = t_lidar − time_offset_s`.
 //!
 //! # Determinism
@@ -50,7 +52,7 @@
 //! seed.
 
 use super::camera::{CameraRenderer, RenderedImage};
-use super::lidar::LidarModel;
+use super::lidar::{LidarFrame, LidarModel};
 use super::{RayCaster, SimulationError, SurfaceHit};
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
@@ -98,6 +100,13 @@ pub struct BoardConfig {
     pub black_albedo: f64,
     /// Albedo of the white squares and the border (default 0.85).
     pub white_albedo: f64,
+    /// Topic of the session's images in `rigcal simulate`'s recording (default
+    /// `/board/image_raw`; the recording's own image topic puts them on it, after the motion).
+    pub image_topic: String,
+    /// Topic of the session's `CameraInfo` (default `/board/camera_info`).
+    pub camera_info_topic: String,
+    /// Topic of the session's LiDAR frames (default `/board/lidar`).
+    pub lidar_topic: String,
 }
 
 impl Default for BoardConfig {
@@ -115,6 +124,9 @@ impl Default for BoardConfig {
             lidar_frames_per_pose: 5,
             black_albedo: 0.05,
             white_albedo: 0.85,
+            image_topic: "/board/image_raw".into(),
+            camera_info_topic: "/board/camera_info".into(),
+            lidar_topic: "/board/lidar".into(),
         }
     }
 }
@@ -167,6 +179,21 @@ impl BoardConfig {
         }
         if self.white_albedo <= self.black_albedo + 0.1 {
             return Err(bad("white_albedo", "at least black_albedo + 0.1 (a visible pattern)", self.white_albedo));
+        }
+        for (name, t) in [
+            ("image_topic", &self.image_topic),
+            ("camera_info_topic", &self.camera_info_topic),
+            ("lidar_topic", &self.lidar_topic),
+        ] {
+            if !t.starts_with('/') || t.len() < 2 || t.chars().any(char::is_whitespace) {
+                return Err(bad(name, "a ROS topic name such as `/board/lidar`", format!("`{t}`")));
+            }
+        }
+        if self.image_topic == self.lidar_topic || self.camera_info_topic == self.lidar_topic {
+            return Err(bad("lidar_topic", "a topic other than the images' and camera infos'", &self.lidar_topic));
+        }
+        if self.image_topic == self.camera_info_topic {
+            return Err(bad("camera_info_topic", "a topic other than the images'", &self.camera_info_topic));
         }
         Ok(())
     }
@@ -290,6 +317,8 @@ pub struct BoardView {
     pub points: Vec<Vector3<f64>>,
     /// Whether each point is a return from the plate (truth, for tests).
     pub on_board: Vec<bool>,
+    /// The LiDAR frames accumulated into `points`, in order (stamps on the LiDAR clock).
+    pub frames: Vec<LidarFrame>,
 }
 
 /// The whole target-based session.
@@ -429,6 +458,13 @@ pub fn simulate_board_session(
     let mut scan_rng = ChaCha8Rng::seed_from_u64(seed);
     scan_rng.set_stream(13);
     let period = lidar.frame_period_s();
+    if f64::from(config.lidar_frames_per_pose) * period > config.hold_s + 1e-9 {
+        return Err(bad(
+            "lidar_frames_per_pose",
+            "frames that fit in the hold (lidar_frames_per_pose / rate_hz ≤ hold_s)",
+            format!("{} frames of {period} s in {} s", config.lidar_frames_per_pose, config.hold_s),
+        ));
+    }
     let mut views = Vec::with_capacity(poses.len());
     let mut frame_index = 0u64;
     for (k, camera_board) in poses.into_iter().enumerate() {
@@ -442,8 +478,12 @@ pub fn simulate_board_session(
         let lidar_board = lidar_camera.compose(&camera_board);
         let normal = lidar_board.rotation.act(&Vector3::z());
         let offset = normal.dot(&lidar_board.translation);
+        let mut frames = Vec::with_capacity(config.lidar_frames_per_pose as usize);
+        // The frames are centred on the hold's middle (the image's time), so that a window of
+        // ±hold/2 round an image holds its pose's frames and no other's.
+        let first = start_s + (config.hold_s - f64::from(config.lidar_frames_per_pose) * period).max(0.0) / 2.0;
         for f in 0..config.lidar_frames_per_pose {
-            let frame_start = start_s + f as f64 * period;
+            let frame_start = first + f as f64 * period;
             let frame = lidar.scan(&with_board, frame_index, frame_start, &|_| world_lidar, &mut scan_rng);
             frame_index += 1;
             for p in &frame.points {
@@ -456,26 +496,32 @@ pub fn simulate_board_session(
                 points.push(p);
                 on_board.push(on);
             }
+            frames.push(frame);
         }
-        views.push(BoardView { start_s, camera_board, lidar_board, image, points, on_board });
+        views.push(BoardView { start_s, camera_board, lidar_board, image, points, on_board, frames });
     }
     Ok(BoardSession { config: config.clone(), target: config.target()?, world_camera, views })
 }
 
+/// Pause between the end of the motion and the board session's first pose (seconds): the rig
+/// comes to rest.
+pub const SESSION_PAUSE_S: f64 = 1.0;
+
 impl super::rig::Rig {
-    /// The target-based session of the config's `[board]` (`None` without one), with the rig
-    /// still at its pose at time 0.
+    /// The target-based session of the config's `[board]` (`None` without one): the rig still at
+    /// its pose at the end of the motion, the poses held from `duration_s + SESSION_PAUSE_S` on.
     pub fn board_session(&self) -> Result<Option<BoardSession>, SimulationError> {
         let Some(board) = &self.config.board else { return Ok(None) };
+        let end = self.config.duration_s;
         simulate_board_session(
             board,
             &self.scene,
             &self.camera,
             &self.lidar,
-            &self.motion.pose(0.0),
+            &self.motion.pose(end),
             &self.imu_lidar,
             &self.lidar_camera,
-            0.0,
+            end + SESSION_PAUSE_S,
             self.config.visual_odometry.time_offset_s,
             self.config.seed,
         )

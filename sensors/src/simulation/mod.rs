@@ -16,6 +16,7 @@
 //! * [`error`]: the simulator's error type, [`SimulationError`].
 
 pub mod board;
+pub mod board_recording;
 pub mod camera;
 pub mod error;
 pub mod imu;

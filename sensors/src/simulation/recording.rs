@@ -13,6 +13,7 @@
 //! | `/lidar/odometry` | `geometry_msgs/msg/PoseStamped`, `T_odom_lidar`, metres | `odom` | LiDAR clock |
 //! | `/tf` | `tf2_msgs/msg/TFMessage` `odom → lidar` | | LiDAR clock |
 //! | `/tf_static` | `tf2_msgs/msg/TFMessage` `lidar → imu` (`T_lidar_imu`) | | start |
+//! | `/board/…` (with `[board]`) | the board session after the motion, see [`super::board_recording`] | | after `duration_s` |
 //!
 //! Every stamp is written as `record.clock_start_s + stamp`. A LiDAR frame is logged when its
 //! sweep ends (`t_k + 1/rate`), as a driver publishes it; everything else at its stamp's LiDAR
@@ -316,6 +317,9 @@ pub fn simulate_recording<W: Write + Seek>(
         }
     }
 
+    // The board session ([`super::board_recording`]) after the motion, if configured.
+    let board = super::board_recording::write_board_session(rig, bag, bag_path, should_stop)?;
+
     let shift = |mut tr: Trajectory, frame: &str, child: &str| {
         for s in &mut tr.stamps {
             *s += clock;
@@ -370,6 +374,10 @@ pub fn simulate_recording<W: Write + Seek>(
         topic(topics::TF_STATIC, "tf2_msgs/msg/TFMessage", 1, "lidar -> imu (the TF tree is odom -> lidar -> imu)"),
     ];
     topics_list.retain(|t| t.count > 0);
+    let board = board.map(|(truth, topics)| {
+        topics_list.extend(topics);
+        truth
+    });
     let truth = SimulationTruth {
         generator: format!("rigcal simulate {}", env!("CARGO_PKG_VERSION")),
         description: cfg.description.clone(),
@@ -395,6 +403,7 @@ pub fn simulate_recording<W: Write + Seek>(
         distance_m,
         topics: topics_list,
         files: Vec::new(),
+        board,
     };
     Ok(SimulatedRecording { truth, lidar_odometry, camera_vo, truth_lidar, truth_camera, imu })
 }

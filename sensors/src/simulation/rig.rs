@@ -300,6 +300,9 @@ pub struct SimulationTruth {
     pub topics: Vec<TopicTruth>,
     /// Files next to `truth.json` and what they hold.
     pub files: Vec<TopicTruth>,
+    /// The board session after the motion (`[board]`), when simulated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub board: Option<super::board_recording::BoardTruth>,
 }
 
 /// A topic (or file) of a recording and what it carries.
