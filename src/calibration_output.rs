@@ -160,6 +160,31 @@ pub struct ExtrinsicOutput {
     /// trajectory pipeline.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub estimation: Option<EstimationOutput>,
+    /// How the estimate was obtained when it comes from a checkerboard session
+    /// (`method = "target"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<TargetEstimationOutput>,
+}
+
+/// How a target-based (checkerboard) extrinsic was estimated.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TargetEstimationOutput {
+    /// Always `target`.
+    pub method: String,
+    /// Board views read from the recording.
+    pub views: usize,
+    /// Views with the board found in the image and the cloud.
+    pub used_views: usize,
+    /// `λ_min / λ_max` of the board normals' scatter (the observability of the extrinsic).
+    pub normal_spread: f64,
+    /// Corner noise estimated from the residuals, pixels.
+    pub pixel_sigma: f64,
+    /// LiDAR range noise estimated from the residuals, metres.
+    pub range_sigma_m: f64,
+    /// The closed-form initial value from the planes.
+    pub initial_transform: TransformOutput,
+    /// Warnings (skipped views, weak normal spread).
+    pub warnings: Vec<String>,
 }
 
 /// How an extrinsic was estimated: the mode, the evidence used and what was doubtful.

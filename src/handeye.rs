@@ -163,6 +163,12 @@ pub fn run_config_command(config: &std::path::Path, out: Option<PathBuf>) -> any
             print!("{}", t.summary());
         }
     }
+    for t in &run.targets {
+        print!("{}", t.summary());
+    }
+    for c in run.comparisons() {
+        print!("{}", c.text());
+    }
     for w in &written {
         println!("wrote {}", w.display());
     }

@@ -37,6 +37,7 @@ fn output() -> CalibrationOutput {
             }],
         },
         estimation: None,
+        target: None,
     };
     let mut second = first.clone();
     second.child_frame = "cam 1".into();

@@ -23,6 +23,12 @@ fn every_example_config_parses_and_loads_its_data() {
         }
         let loaded = load_config(&path).unwrap_or_else(|e| panic!("{e}"));
         assert!(!loaded.config.sensors.is_empty());
+        if path.file_name().is_some_and(|n| n == "target_comparison.toml") {
+            // Its recording is made by `rigcal simulate configs/simulate_target.toml`
+            // (`tests/target_based_cli.rs` runs both and calibrates).
+            n += 1;
+            continue;
+        }
         for sensor in &loaded.config.sensors {
             let data = sensor
                 .load(&loaded.base_dir)

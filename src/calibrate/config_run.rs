@@ -12,12 +12,14 @@
 use super::pipeline::{
     calibrate_trajectories, Mode, PipelineError, PipelineResult, PipelineSettings, Stage, TimeOffsetMode,
 };
+use super::target_run::{run_target_pair, TargetPairResult, TargetRunError};
 use super::truth_check::{compare_with_truth, load_truth, TruthComparison};
 use crate::calibration_output::{write_files_atomically, CalibrationOutput, OutputError};
-use crate::config::{Algorithm, KernelKind, LoadedConfig, SolveMode};
+use crate::config::{Algorithm, KernelKind, LoadedConfig, Method, SolveMode};
 use crate::visualize::plots::{self, Figure};
 use crate::visualize::recording::{perturb, read_validation_frame};
 use crate::visualize::report::{Report, ReportSection, ValidationSummary};
+use crate::visualize::target_report::{Comparison, TargetSection};
 use rigcal_engine::{RobustKernel, SolverKind, SE3};
 use rigcal_sensors::{CalibrationProblem, LoadProgress, Sensor, SensorData, SensorError, Trajectory};
 use std::collections::HashMap;
@@ -49,8 +51,10 @@ pub struct PairResult {
 /// A whole config's calibration.
 #[derive(Clone, Debug)]
 pub struct ConfigRun {
-    /// Per pair, in config order.
+    /// Per trajectory pair, in config order.
     pub pairs: Vec<PairResult>,
+    /// Per `method = "target"` pair, in config order.
+    pub targets: Vec<TargetPairResult>,
     /// The content of `calibration.json` / `.yaml` / URDF / static-tf.
     pub output: CalibrationOutput,
 }
@@ -98,6 +102,20 @@ pub enum ConfigRunError {
         /// What went wrong.
         error: Box<PipelineError>,
     },
+    /// A `method = "target"` pair failed.
+    #[error("{config}: calibrate[{index}] ({reference} → {target}, method = \"target\"): {error}")]
+    Target {
+        /// The config file.
+        config: PathBuf,
+        /// Index in `[[calibrate]]`.
+        index: usize,
+        /// Reference sensor.
+        reference: String,
+        /// Target sensor.
+        target: String,
+        /// What went wrong.
+        error: Box<TargetRunError>,
+    },
     /// The results could not be rendered or written.
     #[error(transparent)]
     Output(#[from] OutputError),
@@ -118,6 +136,7 @@ impl ConfigRunError {
                     | PipelineError::SlidingWindow(_)
                     | PipelineError::Interrupted
             ),
+            ConfigRunError::Target { error, .. } => error.is_input_error(),
             ConfigRunError::Output(_) | ConfigRunError::Interrupted(_) => false,
         }
     }
@@ -159,6 +178,7 @@ pub fn run_config_with_loading(
         SolveMode::SlidingWindow => Mode::SlidingWindow,
     };
     let mut pairs = Vec::new();
+    let mut targets = Vec::new();
     let mut extrinsics = Vec::new();
     for (index, pair) in cfg.calibrate.iter().enumerate() {
         crate::interrupt::check()?;
@@ -169,6 +189,50 @@ pub fn run_config_with_loading(
             target: pair.target.clone(),
             message,
         };
+        if pair.method == Method::Target {
+            let board =
+                pair.board.as_ref().ok_or_else(|| pair_err("method = \"target\" needs a board table".into()))?;
+            let recording = match &board.recording {
+                Some(f) => loaded.resolve(f),
+                None => [&pair.target, &pair.reference]
+                    .into_iter()
+                    .find_map(|n| cfg.sensor(n).and_then(sensor_bag))
+                    .map(|b| loaded.resolve(&b))
+                    .ok_or_else(|| {
+                        pair_err(
+                            "board.recording: no recording given and neither sensor reads a bag; name the MCAP with the board session"
+                                .into(),
+                        )
+                    })?,
+            };
+            let truth = match &pair.truth {
+                Some(file) => {
+                    let path = loaded.resolve(file);
+                    let t = load_truth(&path).map_err(|e| pair_err(format!("truth: {e}")))?;
+                    let x = t.lidar_camera.to_se3("T_lidar_camera").map_err(|e| pair_err(format!("truth: {e}")))?;
+                    Some((path, x))
+                }
+                None => None,
+            };
+            let r = run_target_pair(
+                index,
+                (&pair.reference, &pair.target),
+                &recording,
+                board,
+                pair.time_offset.initial_s.0,
+                truth,
+            )
+            .map_err(|error| ConfigRunError::Target {
+                config: loaded.path.clone(),
+                index,
+                reference: pair.reference.clone(),
+                target: pair.target.clone(),
+                error: Box::new(error),
+            })?;
+            extrinsics.push(r.to_output());
+            targets.push(r);
+            continue;
+        }
         let reference = problem
             .reference_trajectory(&pair.reference)
             .map(|r| r.trajectory.clone())
@@ -269,7 +333,7 @@ pub fn run_config_with_loading(
         });
     }
     let output = CalibrationOutput::new(extrinsics)?;
-    Ok(ConfigRun { pairs, output })
+    Ok(ConfigRun { pairs, targets, output })
 }
 
 impl ConfigRun {
@@ -289,7 +353,27 @@ impl ConfigRun {
                 s.push_str(&t.summary());
             }
         }
+        for t in &self.targets {
+            s.push('\n');
+            s.push_str(&t.summary());
+        }
+        for c in self.comparisons() {
+            s.push('\n');
+            s.push_str(&c.text());
+        }
         s
+    }
+
+    /// The side-by-side comparisons: every target pair with a trajectory pair of the same
+    /// sensors.
+    pub fn comparisons(&self) -> Vec<Comparison> {
+        let mut out = Vec::new();
+        for t in &self.targets {
+            for p in self.pairs.iter().filter(|p| p.reference == t.reference && p.target == t.target) {
+                out.push(Comparison::new(p, t));
+            }
+        }
+        out
     }
 
     /// Writes the config's output formats, `report.txt`, `report.html` (self-contained),
@@ -337,6 +421,14 @@ impl ConfigRun {
                 notes: plot_errors,
             });
         }
+        let mut targets = Vec::new();
+        for t in &self.targets {
+            let overlay_file = format!("target{}_overlay.png", t.index);
+            if let Ok((_, png, _)) = &t.overlay {
+                files.push((overlay_file.clone(), png.clone()));
+            }
+            targets.push(TargetSection { pair: t, overlay_file });
+        }
         let written = std::fs::read_to_string(&loaded.path).unwrap_or_default();
         let resolved = toml::to_string(&loaded.config).unwrap_or_default();
         let settings = if resolved.is_empty() {
@@ -352,6 +444,8 @@ impl ConfigRun {
             description: loaded.config.description.clone(),
             settings,
             sections,
+            targets,
+            comparisons: self.comparisons(),
         };
         files.push(("report.html".to_string(), report.html().into_bytes()));
         files.push(("report.md".to_string(), report.markdown().into_bytes()));

@@ -27,6 +27,7 @@ pub mod pipeline;
 pub mod refine;
 pub mod sliding_window;
 pub mod target_based;
+pub mod target_run;
 pub mod time_offset;
 pub mod trajectory_fusion;
 pub mod truth_check;

@@ -768,6 +768,7 @@ impl PipelineResult {
                 certificate: self.certificate.clone(),
                 warnings: self.warnings.clone(),
             }),
+            target: None,
         }
     }
 

@@ -40,13 +40,23 @@
 //! target = "cam0"
 //! initial = { q_xyzw = [0, 0, 0, 1], t_xyz_m = [0, 0, 0] }   # optional: closed form if absent
 //! time_offset = { estimate = true, initial_s = 0.0, range_s = 0.2 }   # t_ref = t_target + offset
+//!
+//! [[calibrate]]                                # the same pair from a checkerboard session
+//! reference = "lidar"
+//! target = "cam0"
+//! method = "target"                            # default "trajectory"
+//! board = { squares_x = 13, squares_y = 10, square_size_m = 0.05 }   # see [`board`]
 //! ```
+//!
+//! A `method = "target"` pair uses only its `board` table, `truth` and `time_offset.initial_s`
+//! (to pair images with LiDAR frames); `initial` and `prior` are refused there.
 //!
 //! Unknown keys, wrong types and impossible values (negative noise, a window of 0, a sensor
 //! named twice, a pair naming a sensor that does not exist) are [`ConfigError`]s that name the
 //! file, the line and the key, e.g. `demo.toml:14: sensors[1].vo_noise.k: expected a finite
 //! value > 0, got 0`.
 
+pub mod board;
 pub mod location;
 
 use location::{format_path, line_of, parse_path, KeyLocator, Segment};
@@ -351,6 +361,30 @@ impl Default for TimeOffsetSettings {
     }
 }
 
+/// How a pair's extrinsic is estimated.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// From the two sensors' trajectories (hand-eye, the `[solve]` mode).
+    #[default]
+    Trajectory,
+    /// From a checkerboard seen by both at still poses ([`board::BoardSettings`]).
+    Target,
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Method::Trajectory => "trajectory",
+            Method::Target => "target",
+        })
+    }
+}
+
+fn is_default_method(m: &Method) -> bool {
+    *m == Method::Trajectory
+}
+
 /// `[[calibrate]]`: one extrinsic `T_reference_target` to estimate.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -359,6 +393,12 @@ pub struct PairSettings {
     pub reference: String,
     /// The sensor whose pose in the reference frame is estimated (e.g. the camera).
     pub target: String,
+    /// `trajectory` (default) or `target` (a checkerboard session, needs `board`).
+    #[serde(default, skip_serializing_if = "is_default_method")]
+    pub method: Method,
+    /// The checkerboard session of a `method = "target"` pair.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub board: Option<board::BoardSettings>,
     /// Initial extrinsic; when absent the closed-form hand-eye solution is used.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial: Option<PoseSetting>,
@@ -573,16 +613,50 @@ fn check(config: &CalibrationConfig, invalid: &Complaint) -> Result<(), ConfigEr
                     format!("`{name}` is an IMU; trajectory-based calibration pairs sensors with trajectories"),
                 ));
             }
+            let wanted = if key == "reference" { SensorKind::Lidar } else { SensorKind::Camera };
+            if pair.method == Method::Target && sensor.kind() != wanted {
+                return Err(invalid(
+                    &format!("{field}.{key}"),
+                    format!("method = \"target\" calibrates T_lidar_camera: the {key} must be a {wanted:?} sensor, `{name}` is a {:?}", sensor.kind()),
+                ));
+            }
+        }
+        match (pair.method, &pair.board) {
+            (Method::Target, None) => {
+                return Err(invalid(
+                    &format!("{field}.method"),
+                    "method = \"target\" needs a [calibrate.board] table (squares_x, squares_y, square_size_m)".into(),
+                ))
+            }
+            (Method::Trajectory, Some(_)) => {
+                return Err(invalid(
+                    &format!("{field}.board"),
+                    "a board table is only used with method = \"target\"".into(),
+                ))
+            }
+            (Method::Target, Some(b)) => {
+                b.check().map_err(|(key, m)| invalid(&format!("{field}.board.{key}"), m))?;
+                for (key, set) in [("initial", pair.initial.is_some()), ("prior", pair.prior.is_some())] {
+                    if set {
+                        return Err(invalid(
+                            &format!("{field}.{key}"),
+                            format!("`{key}` is not used by method = \"target\" (the planes give the closed form)"),
+                        ));
+                    }
+                }
+            }
+            (Method::Trajectory, None) => {}
         }
         if pair.reference == pair.target {
             return Err(invalid(&format!("{field}.target"), "reference and target must be different sensors".into()));
         }
-        if let Some(j) =
-            config.calibrate[..i].iter().position(|p| p.reference == pair.reference && p.target == pair.target)
+        if let Some(j) = config.calibrate[..i]
+            .iter()
+            .position(|p| p.reference == pair.reference && p.target == pair.target && p.method == pair.method)
         {
             return Err(invalid(
                 &format!("{field}.target"),
-                format!("this pair is already calibrated by calibrate[{j}]"),
+                format!("this pair is already calibrated by calibrate[{j}] with method = \"{}\"", pair.method),
             ));
         }
         if let Some(initial) = &pair.initial {

@@ -7,6 +7,7 @@
 //! * [`colored_cloud`]: each visible point with the image's colour under it (PLY).
 //! * [`plots`]: the calibration report's plots (SVG and PNG).
 //! * [`report`]: `report.html` (self-contained) and `report.md`.
+//! * [`target_report`]: their sections for target-based pairs and the method comparison.
 //! * [`recording`]: a validation frame (image + nearest scan, deskewed) from a rigcal
 //!   recording, and its overlay, coloured cloud and edge score.
 //! * [`edge_alignment`]: a score of how well LiDAR depth discontinuities fall on image edges
@@ -25,6 +26,7 @@ pub mod plots;
 pub mod projection;
 pub mod recording;
 pub mod report;
+pub mod target_report;
 
 use std::path::PathBuf;
 

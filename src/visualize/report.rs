@@ -7,8 +7,9 @@
 //! offset, the evidence (motion pairs, RANSAC and χ² inliers, VO steps), the warnings
 //! (degeneracy, low excitation, outliers, gaps), the error against the truth when the config
 //! names one, the plots ([`super::plots`]) and the validation frame (projection overlay and
-//! coloured cloud) when the recording has images and scans; then the run's settings (the
-//! config as rigcal read it).
+//! coloured cloud) when the recording has images and scans; then the `method = "target"` pairs
+//! and the trajectory-vs-target comparisons ([`super::target_report`]); then the run's settings
+//! (the config as rigcal read it).
 
 use super::plots::Figure;
 use crate::calibrate::pipeline::PipelineResult;
@@ -71,6 +72,10 @@ pub struct Report<'a> {
     pub settings: String,
     /// The sections.
     pub sections: Vec<ReportSection<'a>>,
+    /// The `method = "target"` pairs' sections.
+    pub targets: Vec<super::target_report::TargetSection<'a>>,
+    /// Trajectory vs target comparisons of the same sensors.
+    pub comparisons: Vec<super::target_report::Comparison>,
 }
 
 /// HTML escaping of text.
@@ -309,6 +314,7 @@ impl Report<'_> {
                 }
             }
         }
+        super::target_report::html(&mut s, &self.targets, &self.comparisons);
         s.push_str("<h2>Settings</h2>\n<pre>");
         s.push_str(&escape(&self.settings));
         s.push_str("</pre>\n</body>\n</html>\n");
@@ -359,6 +365,7 @@ impl Report<'_> {
                 }
             }
         }
+        super::target_report::markdown(&mut s, &self.targets, &self.comparisons);
         let _ = writeln!(s, "## Settings\n\n```toml\n{}\n```", self.settings.trim_end());
         s
     }
