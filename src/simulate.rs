@@ -124,8 +124,12 @@ pub fn run_simulation(
     })?;
     let mut set = StagedFiles::new(out).map_err(|e| output_err(out, &e))?;
     let (file, mcap_tmp) = set.create("recording.mcap").map_err(|e| output_err(&out.join("recording.mcap"), &e))?;
-    let mut bag = BagWriter::with_options(BufWriter::new(file), default_options(), &mcap_tmp)
-        .map_err(|e| output_err(&out.join("recording.mcap"), &e))?;
+    let mut bag = BagWriter::with_options(
+        BufWriter::new(file),
+        default_options().compression_level(config.record.zstd_level),
+        &mcap_tmp,
+    )
+    .map_err(|e| output_err(&out.join("recording.mcap"), &e))?;
     let mut recording =
         simulate_recording(&rig, &mut bag, &out.join("recording.mcap"), progress, &crate::interrupt::requested)
             .map_err(|e| match e {

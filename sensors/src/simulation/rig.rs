@@ -113,6 +113,10 @@ pub struct RecordConfig {
     /// zstd chunks smaller (the scans of a 30 s, 1000-point walk: 3.6 MB → 2.9 MB with `xyzt`;
     /// 4.6 MB with `full` fields unrounded). 0 stores the simulated values.
     pub point_resolution_m: f64,
+    /// zstd level of the MCAP chunks, 1–22 (0: the library's default, 3). 19 makes the demo's
+    /// recording (`configs/simulate_demo.toml`) 22 % smaller than 3 (6.5 → 5.0 MB); it is slower
+    /// to write, not to read.
+    pub zstd_level: u32,
 }
 
 /// Which fields the simulated PointCloud2 messages carry.
@@ -135,6 +139,7 @@ impl Default for RecordConfig {
             clock_start_s: 1.7e9,
             point_fields: PointFields::Full,
             point_resolution_m: 0.0,
+            zstd_level: 0,
         }
     }
 }
@@ -219,6 +224,9 @@ impl SimulationConfig {
         let r = self.record.point_resolution_m;
         if !(r.is_finite() && (0.0..=0.1).contains(&r)) {
             return Err(SimulationError::config("record.point_resolution_m", "metres in [0, 0.1]", r));
+        }
+        if self.record.zstd_level > 22 {
+            return Err(SimulationError::config("record.zstd_level", "0 (default) to 22", self.record.zstd_level));
         }
         if !(self.record.clock_start_s.is_finite() && self.record.clock_start_s >= 0.0) {
             return Err(SimulationError::config("record.clock_start_s", "seconds ≥ 0", self.record.clock_start_s));
