@@ -239,7 +239,7 @@ fn bad_configs() {
             "window_0.toml",
             Box::new(|t: String| {
                 t.replace(
-                    "mode = \"two-stage\"",
+                    "mode = \"joint\"",
                     "mode = \"sliding-window\"\nsliding_window = { window_s = 0.0, step_s = 1.0 }",
                 )
             }),
@@ -247,7 +247,7 @@ fn bad_configs() {
         ),
         (
             "bad_mode.toml",
-            Box::new(|t: String| t.replace("mode = \"two-stage\"", "mode = \"sideways\"")),
+            Box::new(|t: String| t.replace("mode = \"joint\"", "mode = \"sideways\"")),
             vec!["bad_mode.toml:15", "solve.mode", "sideways"],
         ),
         (

@@ -24,7 +24,7 @@ fn demo_config(dir: &Path, name: &str, solve_extra: &str) -> PathBuf {
     let text = std::fs::read_to_string(repo().join("configs/demo.toml"))
         .unwrap()
         .replace("../data/demo/garage", &data.display().to_string())
-        .replace("mode = \"two-stage\"", &format!("mode = \"two-stage\"\n{solve_extra}"));
+        .replace("mode = \"joint\"", &format!("mode = \"joint\"\n{solve_extra}"));
     let p = dir.join(name);
     std::fs::write(&p, text).unwrap();
     p

@@ -109,8 +109,8 @@ fn ctrl_c_stops_a_long_simulation_in_its_frame_loop() {
     // Ten minutes of the demo walk with every LiDAR frame recorded: minutes of ray casting.
     let text = std::fs::read_to_string(root().join("configs/simulate_demo.toml")).unwrap();
     let text = text
-        .replace("duration_s = 60.0", "duration_s = 600.0")
-        .replace("point_clouds_every = 100", "point_clouds_every = 1")
+        .replace("duration_s = 30.0", "duration_s = 600.0")
+        .replace("points_per_frame = 2000", "points_per_frame = 24000")
         .replace("images = \"jpeg\"", "images = \"none\"");
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("long.toml");
@@ -137,6 +137,18 @@ fn ctrl_c_stops_a_long_calibration_between_its_stages() {
     run_simulation(&cfg, &recording, &mut |_| {}).unwrap();
     let demo = std::fs::read_to_string(root().join("configs/demo.toml")).unwrap();
     let config = dir.path().join("calibrate.toml");
+    // The recording has no scans: the LiDAR side reads the simulated odometry's poses.
+    let demo: String = demo
+        .lines()
+        .map(|l| {
+            if l.starts_with("odometry = ") {
+                r#"trajectory = { bag = "../data/demo/garage/recording.mcap", topic = "/lidar/odometry" }"#
+            } else {
+                l
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
     std::fs::write(&config, demo.replace("../data/demo/garage", recording.to_str().unwrap())).unwrap();
     let out_dir = dir.path().join("out");
     std::fs::create_dir(&out_dir).unwrap();

@@ -1,18 +1,60 @@
-//! `rigcal overlay --config configs/demo.toml` on the simulated garage recording: the truth
-//! extrinsic aligns LiDAR depth edges with image edges better than perturbed ones, the files
-//! are written, and bad input exits 2 with nothing written.
+//! `rigcal overlay --config` on the simulated garage walk: the truth extrinsic aligns LiDAR
+//! depth edges with image edges better than perturbed ones on a dense scan (a one-second
+//! recording of the demo walk with 24,000-point frames, made here: the committed demo's
+//! 2000-point frames give ~40 edge points, too few to separate ±2°), the files are written, and
+//! bad input on `configs/demo.toml` exits 2 with nothing written.
 
+use rigcal::simulate::{load_simulation_config, run_simulation};
+use rigcal_sensors::simulation::lidar::LidarConfig;
+use rigcal_sensors::simulation::rig::PointFields;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
 fn demo_config() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("configs/demo.toml")
+    root().join("configs/demo.toml")
+}
+
+/// One second of the demo walk with dense full-field scans, and the demo config pointed at it
+/// with the simulated odometry's poses as the LiDAR trajectory.
+fn dense_config(dir: &Path) -> PathBuf {
+    let mut sim = load_simulation_config(&root().join("configs/simulate_demo.toml")).unwrap();
+    sim.duration_s = 1.0;
+    sim.record.point_fields = PointFields::Full;
+    sim.record.point_resolution_m = 0.0;
+    if let LidarConfig::LivoxHorizon(l) = &mut sim.lidar {
+        l.points_per_frame = 24000;
+    }
+    let rec = dir.join("rec");
+    run_simulation(&sim, &rec, &mut |_| {}).unwrap();
+    let text: String = std::fs::read_to_string(demo_config())
+        .unwrap()
+        .lines()
+        .map(|l| {
+            if l.starts_with("odometry = ") {
+                r#"trajectory = { bag = "../data/demo/garage/recording.mcap", topic = "/lidar/odometry" }"#
+            } else {
+                l
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let config = dir.join("dense.toml");
+    std::fs::write(&config, text.replace("../data/demo/garage", rec.to_str().unwrap())).unwrap();
+    config
 }
 
 fn overlay(args: &[&str], out: &Path) -> std::process::Output {
+    overlay_with(&demo_config(), args, out)
+}
+
+fn overlay_with(config: &Path, args: &[&str], out: &Path) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_rigcal"))
         .args(["overlay", "--config"])
-        .arg(demo_config())
+        .arg(config)
         .args(args)
         .arg("--out")
         .arg(out)
@@ -31,12 +73,14 @@ fn score(o: &std::process::Output) -> f64 {
 #[test]
 fn the_truth_scores_better_than_perturbed_extrinsics() {
     let dir = tempfile::tempdir().unwrap();
+    let config = dense_config(dir.path());
     // Frame 0: the image and the scan 35 ms apart at the start of the walk. (On frames taken in
-    // full motion, e.g. 5, this score does not separate ±2° on the simulated garage.)
+    // full motion this score does not separate ±2° on the simulated garage.)
     let frame = "0";
-    let truth = score(&overlay(&["--frame", frame, "--extrinsic", "truth"], &dir.path().join("truth")));
+    let truth = score(&overlay_with(&config, &["--frame", frame, "--extrinsic", "truth"], &dir.path().join("truth")));
     for (deg, m) in [("2", "0"), ("-2", "0"), ("0", "0.1"), ("0", "-0.1")] {
-        let bad = score(&overlay(
+        let bad = score(&overlay_with(
+            &config,
             &["--frame", frame, "--extrinsic", "truth", "--perturb-deg", deg, "--perturb-m", m],
             &dir.path().join("bad"),
         ));

@@ -107,7 +107,8 @@ fn the_demo_recording_is_what_its_config_makes() {
     let dir = tempfile::tempdir().unwrap();
     let run = run_simulation(&cfg, dir.path(), &mut |_| {}).unwrap();
     let demo = root().join("data/demo/garage");
-    for f in ["camera_vo.tum", "lidar_odometry.tum", "truth_lidar.tum", "truth_camera.tum"] {
+    // lidar_odometry.tum is not committed: the demo runs its own odometry on the scans.
+    for f in ["camera_vo.tum", "truth_lidar.tum", "truth_camera.tum"] {
         let committed = std::fs::read_to_string(demo.join(f)).unwrap();
         let made = std::fs::read_to_string(dir.path().join(f)).unwrap();
         assert!(committed == made, "{f} differs from what configs/simulate_demo.toml makes: remake the demo");
@@ -121,13 +122,16 @@ fn the_demo_recording_is_what_its_config_makes() {
 
 #[test]
 fn calibrating_the_demo_recovers_the_truth() {
+    // The demo starts from the raw scans + IMU (rigcal's LiDAR-inertial odometry) and the VO.
     let loaded = rigcal::config::load_config(&root().join("configs/demo.toml")).unwrap();
     let run = run_config(&loaded, &mut |_, _| {}).unwrap();
     let truth = run.pairs[0].truth.as_ref().expect("the demo config names its truth");
-    // Measured: 0.061°, 6.0 mm, −0.46 ms, +0.25 % (BENCHMARKS.md); the bounds leave room for
-    // platform rounding, not for a regression of the method.
-    assert!(truth.extrinsic.rotation_deg < 0.09, "{truth:?}");
-    assert!(truth.extrinsic.translation_m < 0.008, "{truth:?}");
+    // Measured (joint mode, seed 7): 0.030°, 5.64 mm, −0.19 ms, +0.31 % (BENCHMARKS.md). The
+    // calibration goals are ≤ 0.05°, ≤ 5 mm, δ within 2 ms, scale within 0.5 %: rotation, δ and
+    // scale are asserted at the goal; translation misses it (5.6 mm here, 4.6–8.4 mm on seeds
+    // 7, 11, 23), so its bound is the measured figure plus room for platform rounding.
+    assert!(truth.extrinsic.rotation_deg < 0.05, "{truth:?}");
+    assert!(truth.extrinsic.translation_m < 0.0065, "{truth:?}");
     assert!(truth.time_offset_error_s.abs() < 0.002, "{truth:?}");
     assert_eq!(truth.scale_errors.len(), 1);
     assert!(truth.scale_errors[0].1.abs() < 0.005, "{truth:?}");
