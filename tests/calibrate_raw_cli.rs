@@ -69,6 +69,14 @@ fn calibrate_from_raw_scans_imu_and_vo() {
     if let rigcal_sensors::simulation::lidar::LidarConfig::LivoxHorizon(l) = &mut sim.lidar {
         l.points_per_frame = 6000;
     }
+    // The walk this test was measured on (the demo's look-around is faster and wider since: on
+    // these 20 s in two-stage mode that gives 0.074° / 20 mm, so it is pinned here).
+    if let rigcal_sensors::simulation::motion::MotionConfig::Handheld(h) = &mut sim.motion {
+        h.roll_amplitude_deg = 12.0;
+        h.pitch_amplitude_deg = 10.0;
+        h.yaw_amplitude_deg = 20.0;
+        h.look_frequency_hz = 0.2;
+    }
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("rec");
     let run = run_simulation(&sim, &rec, &mut |_| {}).unwrap();
@@ -98,7 +106,7 @@ fn calibrate_from_raw_scans_imu_and_vo() {
     let truth = run.recording.truth.lidar_camera.to_se3("T_lidar_camera").unwrap();
     let err = est.between(&truth);
     let (rot_deg, trans_mm) = (err.rotation.log().norm().to_degrees(), err.translation.norm() * 1e3);
-    // Measured (20 s, 6000 points per frame): 0.048°, 7.6 mm, −0.64 ms; LIO ATE 0.041 %.
+    // Measured (20 s, 6000 points per frame, xyzt on 2⁻⁸ m): 0.037°, 7.7 mm, −0.62 ms; LIO ATE 0.041 %.
     let dt_ms = (x["time_offset_s"].as_f64().unwrap() - run.recording.truth.time_offset_s) * 1e3;
     println!("extrinsic error {rot_deg:.4} deg, {trans_mm:.2} mm, time offset error {dt_ms:.3} ms");
     assert!(rot_deg < 0.1, "rotation error {rot_deg} deg");
