@@ -1,5 +1,5 @@
 //! `rigcal overlay --config` on the simulated garage walk: the truth extrinsic aligns LiDAR
-//! depth edges with image edges better than perturbed ones on a dense scan (a one-second
+//! depth edges with image edges better than perturbed ones on a dense scan (a two-second
 //! recording of the demo walk with 24,000-point frames, made here: the committed demo's
 //! 2000-point frames give ~40 edge points, too few to separate ±2°), the files are written, and
 //! bad input on `configs/demo.toml` exits 2 with nothing written.
@@ -18,11 +18,14 @@ fn demo_config() -> PathBuf {
     root().join("configs/demo.toml")
 }
 
-/// One second of the demo walk with dense full-field scans, and the demo config pointed at it
+/// Two seconds of the demo walk with dense full-field scans (frames 0 and 10) and two images,
+/// and the demo config pointed at it
 /// with the simulated odometry's poses as the LiDAR trajectory.
 fn dense_config(dir: &Path) -> PathBuf {
     let mut sim = load_simulation_config(&root().join("configs/simulate_demo.toml")).unwrap();
-    sim.duration_s = 1.0;
+    sim.duration_s = 2.0;
+    sim.camera.rate_hz = 1.0;
+    sim.record.point_clouds_every = 10;
     sim.record.point_fields = PointFields::Full;
     sim.record.point_resolution_m = 0.0;
     if let LidarConfig::LivoxHorizon(l) = &mut sim.lidar {
