@@ -114,15 +114,7 @@ fn both_methods_on_one_recording_agree_with_the_truth_and_are_compared_in_the_re
     let d = CalibrationError::between(&traj, &x);
     let row = md.lines().find(|l| l.starts_with("| difference target vs trajectory |")).expect("difference row");
     let number = |after: &str| -> f64 {
-        row.split(after)
-            .nth(1)
-            .unwrap()
-            .trim_start()
-            .split(|c: char| c == '°' || c == ' ')
-            .next()
-            .unwrap()
-            .parse()
-            .unwrap()
+        row.split(after).nth(1).unwrap().trim_start().split(['°', ' ']).next().unwrap().parse().unwrap()
     };
     assert!((number("rotation") - d.rotation_deg).abs() < 1e-3, "{row} vs {d:?}");
     assert!((number("translation") - d.translation_m * 1e3).abs() < 0.01, "{row} vs {d:?}");

@@ -212,8 +212,11 @@ pub struct TargetPairResult {
     pub truth: Option<(PathBuf, SE3, CalibrationError)>,
     /// The projection overlay of a used view through the estimate: (view, PNG, points
     /// projected / visible), or why there is none.
-    pub overlay: Result<(usize, Vec<u8>, (usize, usize)), String>,
+    pub overlay: Result<TargetOverlay, String>,
 }
+
+/// A board view's projection overlay: (view index, PNG bytes, (points projected, visible)).
+pub type TargetOverlay = (usize, Vec<u8>, (usize, usize));
 
 /// Why a target pair failed.
 #[derive(Debug, thiserror::Error)]
