@@ -179,6 +179,14 @@ fn a_partly_visible_board_and_a_missing_board_are_errors() {
     let roi = RoiBox { min: [-1.0, -1.0, -1.0], max: [1.0, 1.0, 1.0] };
     let e = segment_board(&view.points, x1 - x0, y1 - y0, Some(&roi), &SegmentationSettings::default()).unwrap_err();
     assert!(e.to_string().contains("inside the ROI"), "{e}");
-    // A board of another size is not mistaken for this one.
-    assert!(segment_board(&view.points, 2.0, 1.5, None, &SegmentationSettings::default()).is_err());
+    // A board of another size is not mistaken for this one: a 2.0 × 1.5 m plate is either not
+    // found or is a patch of the scene (the view at the walk's end pose has such walls), never
+    // the board's returns.
+    match segment_board(&view.points, 2.0, 1.5, None, &SegmentationSettings::default()) {
+        Err(_) => {}
+        Ok(seg) => {
+            let on = seg.indices.iter().filter(|&&i| view.on_board[i]).count();
+            assert!(on * 10 < seg.indices.len().max(1), "{on} of {} points are the board's", seg.indices.len());
+        }
+    }
 }
