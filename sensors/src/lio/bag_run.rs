@@ -484,9 +484,11 @@ mod tests {
         let f = to_frame(&cloud(vec![-0.1, -0.05, 0.0]), "t", 1.0).unwrap();
         assert!((f.stamp_s - 99.9).abs() < 1e-12);
         assert!((f.time_offsets_s[2] - 0.1).abs() < 1e-6);
-        // Absolute times.
-        let f = to_frame(&cloud(vec![100.0, 100.05, 100.1]), "t", 1.0).unwrap();
-        assert_eq!(f.stamp_s, 100.0);
+        // Absolute times (epoch seconds, above ABSOLUTE_TIME_S).
+        let mut c = cloud(vec![1.7e9, 1.7e9 + 0.05, 1.7e9 + 0.1]);
+        c.stamp = Some(1.7e9);
+        let f = to_frame(&c, "t", 1.0).unwrap();
+        assert_eq!(f.stamp_s, 1.7e9);
         assert!((f.time_offsets_s[1] - 0.05).abs() < 1e-6);
         assert!(to_frame(&cloud(vec![f64::NAN; 3]), "t", 1.0).is_err());
     }
