@@ -22,6 +22,8 @@
 //! (`MADV_DONTNEED`) once it is decoded, so the resident memory of a read is one chunk group plus
 //! the messages kept, whatever the file's size. Without a usable summary (a file whose writer did
 //! not finish, or that was truncated) the whole file is scanned linearly; the bag's notes say so.
+//! The scan copies the file into the reader's buffer piece by piece and releases the pages it has
+//! copied every 16 MiB, so it too keeps a bounded part of the file resident.
 //! Nothing here panics on malformed input: every failure is a [`ReadError`] naming the file and
 //! the byte offset of the record (or chunk) concerned.
 
@@ -266,7 +268,7 @@ impl McapBag {
 
     /// Linear scan of the whole file: channels, topics, counts and time span.
     fn scan_all(&mut self) -> Result<(), ReadError> {
-        let mut scan = LinearScan::new(self.data.as_slice(), &self.path);
+        let mut scan = LinearScan::new(&self.data, &self.path);
         let mut span: Option<(u64, u64)> = None;
         let mut count = 0u64;
         while let Some(item) = scan.next_message()? {
@@ -331,7 +333,7 @@ impl McapBag {
                 Box::new(ChunkBatches { bag: self, chunks: chunks.into_iter().peekable(), wanted, start, end })
             }
             None => Box::new(LinearBatches {
-                scan: LinearScan::new(self.data.as_slice(), &self.path),
+                scan: LinearScan::new(&self.data, &self.path),
                 wanted,
                 start,
                 end,
@@ -503,13 +505,20 @@ struct ScannedMessage {
     data: Vec<u8>,
 }
 
+/// The linear scan releases the pages it has copied into the reader every this many bytes.
+const RELEASE_EVERY_BYTES: usize = 16 << 20;
+
 /// Linear scan over the whole file with the sans-io linear reader (chunk CRCs checked). Every
 /// record is length-checked ([`check_record`]) before `mcap::parse_record` sees it; schemas and
 /// channels are collected here and messages linked to them.
 struct LinearScan<'a> {
     reader: LinearReader,
+    bytes: &'a Bytes,
     data: &'a [u8],
     pos: usize,
+    /// The file bytes before this offset have been copied into the reader and their pages
+    /// released ([`Bytes::release`]), so a scan keeps O(1) of the file resident.
+    released: usize,
     path: &'a Path,
     chunks: ChunkStats,
     /// Schema names by schema id.
@@ -522,7 +531,8 @@ struct LinearScan<'a> {
 }
 
 impl<'a> LinearScan<'a> {
-    fn new(data: &'a [u8], path: &'a Path) -> Self {
+    fn new(bytes: &'a Bytes, path: &'a Path) -> Self {
+        let data = bytes.as_slice();
         let reader = LinearReader::new_with_options(
             LinearReaderOptions::default()
                 .with_validate_chunk_crcs(true)
@@ -532,8 +542,10 @@ impl<'a> LinearScan<'a> {
         let chunks = chunk_stats_linear(data);
         Self {
             reader,
+            bytes,
             data,
             pos: 0,
+            released: 0,
             path,
             chunks,
             schemas: HashMap::new(),
@@ -595,6 +607,10 @@ impl<'a> LinearScan<'a> {
                     self.reader.insert(n).copy_from_slice(head);
                     self.reader.notify_read(n);
                     self.pos += n;
+                    if self.pos - self.released >= RELEASE_EVERY_BYTES {
+                        self.bytes.release(self.released as u64, (self.pos - self.released) as u64);
+                        self.released = self.pos;
+                    }
                     continue;
                 }
                 LinearReadEvent::Record { opcode, data } => (opcode, data),
