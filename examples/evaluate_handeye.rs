@@ -120,8 +120,8 @@ fn main() {
             Err(e) => eprintln!("{name}: {e}"),
         }
     }
-    println!("| case | mode | rot. error (°) | trans. error (mm) | observable (mm) | scale error (%) | δ error (ms) | δ σ (ms) | 3σ rot / trans (°, mm) | weak flagged | inliers | cov. × | time (s) |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| case | mode | rot. error (°) | trans. error (mm) | observable (mm) | scale error (%) | δ error (ms) | δ σ (ms) | δ halves (ms, z) | 3σ rot / trans (°, mm) | weak flagged | inliers | cov. × | time (s) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     // Optional filters: `-- [--case SUBSTRING] [--mode two-stage|joint|sliding-window]`;
     // `--vectors` prints each error's direction (stderr); `--known-offset` fixes δ at its truth.
     let args: Vec<String> = std::env::args().collect();
@@ -186,10 +186,23 @@ fn main() {
                             )
                         })
                         .collect();
+                    // The split-half test of δ: both halves' errors and how far apart they are.
+                    let halves = r
+                        .time_offset_consistency
+                        .map(|c| {
+                            format!(
+                                "{:.1}, {:.1} ({:.1}{})",
+                                1000.0 * (c.first_s - case.offset),
+                                1000.0 * (c.second_s - case.offset),
+                                c.z,
+                                if c.consistent() { "" } else { " INCONSISTENT" }
+                            )
+                        })
+                        .unwrap_or("–".into());
                     let flag = if weak.is_empty() { "no".to_string() } else { weak.join(", ") };
                     let flag_ok = if r.weak.is_empty() != case.expect_weak { "" } else { " (UNEXPECTED)" };
                     println!(
-                        "| {} | {} | {:.4} | {:.2} | {:.2} | {} | {:.2} | {} | {:.3} / {:.1} | {}{} | {}/{} | {:.1} | {:.2} |",
+                        "| {} | {} | {:.4} | {:.2} | {:.2} | {} | {:.2} | {} | {} | {:.3} / {:.1} | {}{} | {}/{} | {:.1} | {:.2} |",
                         case.name,
                         mode,
                         e.rotation_deg,
@@ -198,6 +211,7 @@ fn main() {
                         scale,
                         1000.0 * (r.time_offset - case.offset),
                         r.time_offset_std.map(|s| format!("{:.2}", 1000.0 * s)).unwrap_or("–".into()),
+                        halves,
                         sr.iter().cloned().fold(0.0, f64::max),
                         1000.0 * st.iter().cloned().fold(0.0, f64::max),
                         flag,
@@ -208,7 +222,7 @@ fn main() {
                         secs
                     );
                 }
-                Err(e) => println!("| {} | {} | error: {e} | | | | | | | | | | {:.2} |", case.name, mode, secs),
+                Err(e) => println!("| {} | {} | error: {e} | | | | | | | | | | | {:.2} |", case.name, mode, secs),
             }
         }
     }

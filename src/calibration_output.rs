@@ -133,6 +133,26 @@ pub struct ObservabilityOutput {
     pub threshold: f64,
     /// The weak directions.
     pub weak_directions: Vec<WeakDirection>,
+    /// The split-half consistency test of the time offset, when it was estimated and the
+    /// recording had enough motion pairs for it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_offset: Option<TimeOffsetObservability>,
+}
+
+/// The time offset estimated on each half of the recording: whether the data determine it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TimeOffsetObservability {
+    /// The two halves agree within `threshold_sigma` of their combined σ. When `false`, the
+    /// reported `time_offset_std_s` is widened to the halves' spread.
+    pub consistent: bool,
+    /// `δ` of the first half and of the second, seconds.
+    pub halves_s: [f64; 2],
+    /// Their σ, seconds.
+    pub halves_std_s: [f64; 2],
+    /// `|δ₁ − δ₂| / √(σ₁² + σ₂²)`.
+    pub disagreement_sigma: f64,
+    /// The threshold on `disagreement_sigma`.
+    pub threshold_sigma: f64,
 }
 
 /// One estimated extrinsic `T_parent_child` with its time offset and scale.

@@ -4,8 +4,8 @@
 use approx::assert_relative_eq;
 use nalgebra::{Matrix6, Rotation3, Vector3, Vector6};
 use rigcal::calibration_output::{
-    write_outputs, CalibrationOutput, CovarianceOutput, ExtrinsicOutput, ObservabilityOutput, TransformOutput,
-    WeakDirection,
+    write_outputs, CalibrationOutput, CovarianceOutput, ExtrinsicOutput, ObservabilityOutput, TimeOffsetObservability,
+    TransformOutput, WeakDirection,
 };
 use rigcal::config::OutputFormat;
 use rigcal_engine::SE3;
@@ -35,6 +35,13 @@ fn output() -> CalibrationOutput {
                 relative_information: 1e-6,
                 held_at_prior: true,
             }],
+            time_offset: Some(TimeOffsetObservability {
+                consistent: false,
+                halves_s: [-0.07, 0.02],
+                halves_std_s: [0.004, 0.005],
+                disagreement_sigma: 14.05,
+                threshold_sigma: 3.0,
+            }),
         },
         estimation: None,
         target: None,

@@ -3,6 +3,7 @@
 //! estimation and the observability analysis.
 //!
 //! * [`time_offset`]: first time offset from the cross-correlation of angular speeds.
+//! * [`time_offset_consistency`]: whether the data determine the time offset (split halves).
 //! * [`association`]: SE(3) interpolation of the denser trajectory at the other's stamps, gaps,
 //!   VO jumps (new map segments), motion pairs.
 //! * [`refine`]: nonlinear hand-eye with scale and time offset, marginal covariance, weak
@@ -29,5 +30,6 @@ pub mod sliding_window;
 pub mod target_based;
 pub mod target_run;
 pub mod time_offset;
+pub mod time_offset_consistency;
 pub mod trajectory_fusion;
 pub mod truth_check;

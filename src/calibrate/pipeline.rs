@@ -23,10 +23,11 @@ use super::input_checks::check_trajectory;
 use super::refine::{refine, PairStamps, RefineInput, RefineSettings, Refined, WeakDirection};
 use super::sliding_window::{sliding_window_calibration, SlidingWindowOptions, WindowUpdate};
 use super::time_offset::{estimate_time_offset, TimeOffsetSearch};
+use super::time_offset_consistency::{check_time_offset_consistency, TimeOffsetConsistency};
 use super::trajectory_fusion::{fuse, FusionInput, FusionSettings};
 use crate::calibration_output::{
     CertificateOutput as Certificate, CovarianceOutput, EstimationOutput, ExtrinsicOutput, ObservabilityOutput,
-    TransformOutput, WeakDirection as WeakOutput,
+    TimeOffsetObservability, TransformOutput, WeakDirection as WeakOutput,
 };
 use nalgebra::{Matrix6, Vector6};
 use rigcal_engine::SE3;
@@ -104,6 +105,9 @@ pub struct PipelineSettings {
     /// size at high camera rates, and, where the VO noise is white per pose, give each VO step
     /// a baseline that keeps the scale from being biased low (`trajectory_fusion`).
     pub keyframe_interval_s: (f64, f64),
+    /// Threshold of the split-half consistency test of the time offset, in combined σ
+    /// ([`super::time_offset_consistency`]); infinite disables the test.
+    pub time_offset_consistency_sigma: f64,
     /// Polled at every stage boundary: once it answers `true` the run ends with
     /// [`PipelineError::Interrupted`] (default: Ctrl-C, [`crate::interrupt::requested`]).
     pub should_stop: fn() -> bool,
@@ -128,6 +132,7 @@ impl Default for PipelineSettings {
             min_pairs: 10,
             sliding_window: (10.0, 2.0),
             keyframe_interval_s: (0.1, 0.2),
+            time_offset_consistency_sigma: 3.0,
             should_stop: crate::interrupt::requested,
         }
     }
@@ -227,6 +232,9 @@ pub struct PipelineResult {
     /// configured (variance factor) and errors correlated in time (correlation factor), ≥ 1
     /// ([`super::refine`]); joint and sliding-window modes take the raw hand-eye problem's.
     pub covariance_inflation: f64,
+    /// The split-half test of the time offset (`None` when `δ` was given or the recording
+    /// too short for it); when inconsistent, `time_offset_std` is widened to the halves' spread.
+    pub time_offset_consistency: Option<TimeOffsetConsistency>,
 }
 
 /// One motion pair's hand-eye residual `A X` against `X B` at the final `X` and scale.
@@ -518,6 +526,27 @@ fn run_stages(
         &rs,
     )?;
     let inliers = refined.inliers.iter().filter(|&&b| b).count();
+    let time_offset_consistency = if estimate_delta && settings.time_offset_consistency_sigma.is_finite() {
+        check_time_offset_consistency(
+            &RefineInput {
+                lidar: &lidar_snippet,
+                lidar_covariances: lidar_cov,
+                camera: &camera_snippet,
+                pairs: &stamps,
+                extrinsic: refined.extrinsic,
+                scales: &refined.scales,
+                time_offset: refined.time_offset,
+                prior: settings.prior,
+                inherited_holds: &[],
+            },
+            &refined,
+            &refined.inliers,
+            &rs,
+            settings.time_offset_consistency_sigma,
+        )?
+    } else {
+        None
+    };
     if refined.variance_factor > 4.0 {
         warnings.push(format!(
             "the hand-eye residuals are {:.1}× the configured trajectory noise (variance factor {:.1}): \
@@ -563,6 +592,7 @@ fn run_stages(
         time_offset_curve,
         pair_residuals: Vec::new(),
         covariance_inflation: refined.variance_factor * refined.correlation_factor,
+        time_offset_consistency,
     };
     let fusion_input = |holds| FusionInput {
         lidar: &lidar_snippet,
@@ -575,6 +605,18 @@ fn run_stages(
         time_offset: refined.time_offset,
         holds,
     };
+    // The joint and sliding-window modes estimate δ again; one that disagrees with the
+    // refinement's beyond the consistency threshold is held at the refinement's value
+    // (`time_offset_consistency`), and the disagreeing estimate kept here.
+    // Tested against the combined σ, the mode's own σ with the inflation applied below.
+    let disagrees_with_refinement = |d: f64, std: Option<f64>| match refined.time_offset_std {
+        Some(s_r) if estimate_delta && settings.time_offset_consistency_sigma.is_finite() => {
+            let s_f = std.unwrap_or(0.0) * base.covariance_inflation.sqrt();
+            (d - refined.time_offset).abs() > settings.time_offset_consistency_sigma * s_r.hypot(s_f)
+        }
+        _ => false,
+    };
+    let mut stage_hold: Option<f64> = None;
     let mut result = match settings.mode {
         Mode::TwoStage => {
             enter(Stage::Fusion)?;
@@ -639,7 +681,13 @@ fn run_stages(
             joint.extrinsic_free = true;
             joint.time_offset_free = estimate_delta;
             joint.keyframe_interval_s = settings.keyframe_interval_s.1;
-            let fused = fuse(&fusion_input(&refined.holds), &joint)?;
+            let mut fused = fuse(&fusion_input(&refined.holds), &joint)?;
+            if disagrees_with_refinement(fused.time_offset, fused.time_offset_std) {
+                // δ is not determined by the joint problem: held at the refinement's value.
+                stage_hold = Some(fused.time_offset);
+                joint.time_offset_free = false;
+                fused = fuse(&fusion_input(&refined.holds), &joint)?;
+            }
             PipelineResult {
                 extrinsic: fused.extrinsic,
                 covariance: fused.covariance.unwrap_or(refined.covariance),
@@ -665,15 +713,24 @@ fn run_stages(
             options.interpolation = settings.association.interpolation;
             options.keyframe_interval_s = settings.keyframe_interval_s.1;
             options.should_stop = settings.should_stop;
-            let updates = sliding_window_calibration(
-                lidar,
-                camera,
-                &segments,
-                refined.extrinsic,
-                &scales_init,
-                refined.time_offset,
-                &options,
-            )?;
+            let run = |options: &SlidingWindowOptions| {
+                sliding_window_calibration(
+                    lidar,
+                    camera,
+                    &segments,
+                    refined.extrinsic,
+                    &scales_init,
+                    refined.time_offset,
+                    options,
+                )
+            };
+            let mut updates = run(&options)?;
+            if let Some(last) = updates.last().filter(|u| disagrees_with_refinement(u.time_offset, u.time_offset_std)) {
+                // δ is not determined by the windows' problems: held at the refinement's value.
+                stage_hold = Some(last.time_offset);
+                options.estimate_time_offset = false;
+                updates = run(&options)?;
+            }
             let last = updates
                 .last()
                 .cloned()
@@ -698,6 +755,43 @@ fn run_stages(
         result.scale_std.iter_mut().for_each(|s| *s *= k.sqrt());
         if let Some(s) = result.time_offset_std.as_mut() {
             *s *= k.sqrt();
+        }
+    }
+    if let (Some(d_free), Some(s_r)) = (stage_hold, refined.time_offset_std) {
+        result.warnings.push(format!(
+            "the time offset is not determined by the {} problem: it gives {:.1} ms, the hand-eye refinement \
+             {:.1} ± {:.1} ms; δ is held at the refinement's value",
+            settings.mode,
+            1e3 * d_free,
+            1e3 * refined.time_offset,
+            1e3 * s_r,
+        ));
+        result.time_offset_std = Some(s_r);
+        match result.time_offset_consistency.as_mut() {
+            Some(c) => c.stages = Some((refined.time_offset, s_r, d_free)),
+            None => result.time_offset_std = Some(s_r.max((d_free - refined.time_offset).abs())),
+        }
+    }
+    if let (Some(c), Some(std)) = (result.time_offset_consistency, result.time_offset_std.as_mut()) {
+        let widened = c.widened_std(*std);
+        if !c.halves_agree() {
+            result.warnings.push(format!(
+                "the time offset is not consistently determined: the first half of the recording gives {:.1} ± {:.1} ms, \
+                 the second {:.1} ± {:.1} ms ({:.1} σ apart)",
+                1e3 * c.first_s,
+                1e3 * c.first_std_s,
+                1e3 * c.second_s,
+                1e3 * c.second_std_s,
+                c.z,
+            ));
+        }
+        if !c.consistent() {
+            result.warnings.push(format!(
+                "the time offset's σ is widened from {:.1} to {:.1} ms; give --time-offset if it is known",
+                1e3 * *std,
+                1e3 * widened
+            ));
+            *std = widened;
         }
     }
     if result.covariance_inflation > 4.0 {
@@ -771,6 +865,13 @@ impl PipelineResult {
                 rotation_weakly_observable: self.weak.iter().any(|w| w.rotation),
                 threshold: self.observability_threshold,
                 weak_directions,
+                time_offset: self.time_offset_consistency.map(|c| TimeOffsetObservability {
+                    consistent: c.consistent(),
+                    halves_s: [c.first_s, c.second_s],
+                    halves_std_s: [c.first_std_s, c.second_std_s],
+                    disagreement_sigma: c.z,
+                    threshold_sigma: c.threshold,
+                }),
             },
             estimation: Some(EstimationOutput {
                 mode: self.mode.to_string(),

@@ -339,6 +339,7 @@ impl TargetPairResult {
                 rotation_weakly_observable: false,
                 threshold: 0.0,
                 weak_directions: Vec::new(),
+                time_offset: None,
             },
             estimation: None,
             target: Some(TargetEstimationOutput {
