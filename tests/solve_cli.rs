@@ -5,7 +5,7 @@
 //! (= 2 × cost = 2 × GTSAM `graph.error`); Ceres figures are Ceres's optimum evaluated in GTSAM's
 //! cost.
 //!
-//! Run with `cargo test --release --test solve_cli`.
+//! Run with `cargo test --profile release-test --test solve_cli`.
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
