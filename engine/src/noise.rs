@@ -101,17 +101,25 @@ impl NoiseModel {
     }
 
     /// From a full covariance matrix `Σ` (must be symmetric positive definite).
+    ///
+    /// `W` is the upper-triangular `R` with `Rᵀ R = Σ⁻¹`, found without forming `Σ⁻¹`: with `P`
+    /// the exchange matrix (reversed order), the Cholesky factor `L̃` of `P Σ P` gives the
+    /// upper-triangular `U = P L̃ P` with `Σ = U Uᵀ`, so `Σ⁻¹ = U⁻ᵀ U⁻¹` and `R = U⁻¹` (upper
+    /// triangular with a positive diagonal: the unique Cholesky factor of the information).
     pub fn from_covariance(covariance: &DMatrix<f64>) -> Result<Self, NoiseError> {
         check_symmetric(covariance)?;
         let sym = symmetrize(covariance);
-        let ch = sym
-            .clone()
+        let n = sym.nrows();
+        let reversed = DMatrix::from_fn(n, n, |i, j| sym[(n - 1 - i, n - 1 - j)]);
+        let ch = reversed
             .cholesky()
             .ok_or_else(|| NoiseError::NotPositiveDefinite { min_eigenvalue: min_eigenvalue(&sym) })?;
-        // Λ = Σ⁻¹ = L⁻ᵀ L⁻¹, so W = L⁻¹ satisfies Wᵀ W = Λ. Keep it as an upper-triangular R of Λ
-        // for a uniform representation.
-        let information = ch.inverse();
-        Self::from_information(&symmetrize(&information))
+        let l = ch.l_dirty();
+        let u = DMatrix::from_fn(n, n, |i, j| if i <= j { l[(n - 1 - i, n - 1 - j)] } else { 0.0 });
+        match u.solve_upper_triangular(&DMatrix::identity(n, n)) {
+            Some(r) if r.iter().all(|v| v.is_finite()) => Ok(NoiseModel::Gaussian { sqrt_information: r }),
+            _ => Err(NoiseError::NotPositiveDefinite { min_eigenvalue: min_eigenvalue(&sym) }),
+        }
     }
 
     /// From an information matrix that may be indefinite: the nearest symmetric matrix with
@@ -296,6 +304,24 @@ mod tests {
         let mut x = [1.0, -1.0];
         i.whiten(&mut x);
         assert_eq!(x, [4.0, -4.0]);
+    }
+
+    #[test]
+    fn the_covariance_route_gives_the_cholesky_factor_of_the_information() {
+        // R from Σ must be the unique upper-triangular, positive-diagonal R with RᵀR = Σ⁻¹: the
+        // one `from_information` computes.
+        for (n, seed) in [(1, 1), (3, 5), (6, 9), (15, 2)] {
+            let cov = spd(n, seed);
+            let info = cov.clone().try_inverse().unwrap();
+            let a = NoiseModel::from_covariance(&cov).unwrap().sqrt_information();
+            let b = NoiseModel::from_information(&info).unwrap().sqrt_information();
+            assert!((0..n).all(|i| (0..i).all(|j| a[(i, j)] == 0.0)), "n = {n}: not upper triangular");
+            assert!((0..n).all(|i| a[(i, i)] > 0.0));
+            assert!((&a - &b).amax() < 1e-9 * b.amax(), "n = {n}: {a} vs {b}");
+        }
+        let mut m = DMatrix::identity(3, 3);
+        m[(2, 2)] = -1.0;
+        assert!(matches!(NoiseModel::from_covariance(&m), Err(NoiseError::NotPositiveDefinite { .. })));
     }
 
     #[test]

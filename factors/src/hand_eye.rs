@@ -420,9 +420,11 @@ impl HandEyeFactor {
         timing: &CameraMotion,
         delta: f64,
     ) -> Result<(SE3, SE3, Option<DeltaRate>), CalibrationInputError> {
-        let at = |poses: &PoseSnippet, t: f64, what: String| {
+        // `what` names the query only when it fails (formatting it at every evaluation cost
+        // more than the interpolation).
+        let at = |poses: &PoseSnippet, t: f64, what: &dyn Fn() -> String| {
             poses.interpolate(t).map_err(|_| CalibrationInputError::NotCovered {
-                what,
+                what: what(),
                 time: t,
                 start: poses.start(),
                 end: poses.end(),
@@ -431,16 +433,16 @@ impl HandEyeFactor {
         match timing {
             CameraMotion::Given { motion } => Ok((*lidar, *motion, None)),
             CameraMotion::Interpolated { poses, lidar_stamps: [ta, tb] } => {
-                let (ca, wa) = at(poses, ta - delta, format!("camera time t_a - δ (t_a = {ta} s, δ = {delta} s)"))?;
-                let (cb, wb) = at(poses, tb - delta, format!("camera time t_b - δ (t_b = {tb} s, δ = {delta} s)"))?;
+                let (ca, wa) = at(poses, ta - delta, &|| format!("camera time t_a - δ (t_a = {ta} s, δ = {delta} s)"))?;
+                let (cb, wb) = at(poses, tb - delta, &|| format!("camera time t_b - δ (t_b = {tb} s, δ = {delta} s)"))?;
                 let b = ca.between(&cb);
                 Ok((*lidar, b, Some(DeltaRate::Camera(b.inverse().adjoint() * wa - wb))))
             }
             CameraMotion::LidarInterpolated { motion, lidar_poses, camera_stamps: [ta, tb] } => {
                 let (la, ua) =
-                    at(lidar_poses, ta + delta, format!("LiDAR time τ_a + δ (τ_a = {ta} s, δ = {delta} s)"))?;
+                    at(lidar_poses, ta + delta, &|| format!("LiDAR time τ_a + δ (τ_a = {ta} s, δ = {delta} s)"))?;
                 let (lb, ub) =
-                    at(lidar_poses, tb + delta, format!("LiDAR time τ_b + δ (τ_b = {tb} s, δ = {delta} s)"))?;
+                    at(lidar_poses, tb + delta, &|| format!("LiDAR time τ_b + δ (τ_b = {tb} s, δ = {delta} s)"))?;
                 let a = la.between(&lb);
                 Ok((a, *motion, Some(DeltaRate::Lidar(ub - a.inverse().adjoint() * ua))))
             }

@@ -165,8 +165,10 @@ impl LidarTrajectoryPrior {
 
     /// The camera pose this prior predicts, `T_world_lidar(t + δ) X`.
     pub fn predicted_camera_pose(&self, extrinsic: &SE3, time_offset: f64) -> Result<SE3, CalibrationInputError> {
-        let what = format!("LiDAR time t + δ (t = {} s, δ = {time_offset} s)", self.camera_stamp);
-        self.lidar_poses.check_covers(&what, self.camera_stamp + time_offset)?;
+        if !self.lidar_poses.covers(self.camera_stamp + time_offset) {
+            let what = format!("LiDAR time t + δ (t = {} s, δ = {time_offset} s)", self.camera_stamp);
+            self.lidar_poses.check_covers(&what, self.camera_stamp + time_offset)?;
+        }
         Ok(self.lidar_poses.pose_at(self.camera_stamp + time_offset)?.compose(extrinsic))
     }
 

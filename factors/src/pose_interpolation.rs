@@ -192,6 +192,10 @@ pub struct PoseSnippet {
     stamps: Vec<f64>,
     poses: Vec<SE3>,
     interpolation: Interpolation,
+    /// The cubic variant's knot velocities, one per sample (empty for the geodesic one),
+    /// computed once from the samples: a function of them, so the derived equality and the
+    /// serialized form (which leaves them out) stay exact.
+    knot_velocities: Vec<Vector6<f64>>,
 }
 
 /// The serialized form of a [`PoseSnippet`] (validated on deserialization).
@@ -267,12 +271,17 @@ impl PoseSnippet {
                 return Err(CalibrationInputError::BadSnippet(format!("pose {i} is not finite")));
             }
         }
-        Ok(Self { stamps, poses, interpolation: Interpolation::Geodesic })
+        Ok(Self { stamps, poses, interpolation: Interpolation::Geodesic, knot_velocities: Vec::new() })
     }
 
     /// The same samples interpolated by `interpolation`.
     pub fn with_interpolation(mut self, interpolation: Interpolation) -> Self {
         self.interpolation = interpolation;
+        self.knot_velocities = if interpolation == Interpolation::CubicHermite && self.stamps.len() >= 3 {
+            (0..self.stamps.len()).map(|k| self.knot_velocity(k)).collect()
+        } else {
+            Vec::new()
+        };
         self
     }
 
@@ -348,17 +357,17 @@ impl PoseSnippet {
             let pose = self.poses[k].compose(&SE3::exp(&(xi * alpha)));
             return Ok((pose, xi / dt));
         }
-        let m0 = self.knot_velocity(k, Some(&xi));
-        let m1 = SE3::right_jacobian_inv(&xi) * self.knot_velocity(k + 1, None);
+        let m0 = self.knot_velocities[k];
+        let m1 = SE3::right_jacobian_inv(&xi) * self.knot_velocities[k + 1];
         let ([h10, h01, h11], [d10, d01, d11]) = hermite(alpha);
         let p = (m0 * h10 + m1 * h11) * dt + xi * h01;
         let dp = m0 * d10 + m1 * d11 + xi * (d01 / dt);
         Ok((self.poses[k].compose(&SE3::exp(&p)), SE3::right_jacobian(&p) * dp))
     }
 
-    /// The right-tangent velocity at sample `k` of the cubic variant (module documentation);
-    /// `forward` is `Log(T_k⁻¹ T_{k+1})` if already known. Needs at least three samples.
-    fn knot_velocity(&self, k: usize, forward: Option<&Vector6<f64>>) -> Vector6<f64> {
+    /// The right-tangent velocity at sample `k` of the cubic variant (module documentation).
+    /// Needs at least three samples.
+    fn knot_velocity(&self, k: usize) -> Vector6<f64> {
         let n = self.stamps.len();
         let log_to = |j: usize| self.poses[k].between(&self.poses[j]).log();
         if k == 0 || k + 1 == n {
@@ -369,7 +378,7 @@ impl PoseSnippet {
             return (x1 * (d2 * d2) - x2 * (d1 * d1)) / (d1 * d2 * (d2 - d1));
         }
         let (hm, hp) = (self.stamps[k] - self.stamps[k - 1], self.stamps[k + 1] - self.stamps[k]);
-        let xp = forward.copied().unwrap_or_else(|| log_to(k + 1));
+        let xp = log_to(k + 1);
         let xm = log_to(k - 1);
         (xp * (hm * hm) - xm * (hp * hp)) / (hm * hp * (hm + hp))
     }
@@ -400,11 +409,10 @@ impl PoseSnippet {
             first = first.saturating_sub(1);
             last = (last + 1).min(self.stamps.len() - 1);
         }
-        Ok(PoseSnippet {
-            stamps: self.stamps[first..=last].to_vec(),
-            poses: self.poses[first..=last].to_vec(),
-            interpolation: self.interpolation,
-        })
+        // The window's own knot velocities (its end samples get the one-sided ones), as a
+        // snippet made from these samples would have.
+        Ok(PoseSnippet::new(self.stamps[first..=last].to_vec(), self.poses[first..=last].to_vec())?
+            .with_interpolation(self.interpolation))
     }
 }
 

@@ -17,6 +17,7 @@
 //! * [`target_based`]: the target-based (checkerboard) calibration: corners + PnP, LiDAR board
 //!   plane, closed form from the planes, joint LM, covariance.
 //! * [`truth_check`]: the estimate against a simulated recording's `truth.json`.
+//! * [`noise_rounds`]: when a solve is repeated at re-propagated noise models.
 //! * `keyframes`: camera key frames along the VO chains (fusion and sliding window).
 //! * [`input_checks`]: the checks of input trajectories shared by the entry points.
 
@@ -24,6 +25,7 @@ pub mod association;
 pub mod config_run;
 pub mod input_checks;
 mod keyframes;
+pub mod noise_rounds;
 pub mod pipeline;
 pub mod refine;
 pub mod sliding_window;

@@ -13,7 +13,8 @@
 //! ([`HandEyeFactor::with_lidar_time_offset`]); otherwise `A` is fixed at `δ₀`. Motion
 //! covariances come from the per-pose noise: for `A = T_a⁻¹ T_b` with independent right
 //! perturbations of `T_a`, `T_b`, `Σ_A = Ad(A⁻¹) Σ_a Ad(A⁻¹)ᵀ + Σ_b`. The factors' noise is
-//! re-propagated at the estimate and the problem solved again (two rounds).
+//! re-propagated at the estimate and the problem solved again (two rounds; the second only if
+//! the calibration moved enough to change the noise, `noise_rounds`).
 //!
 //! # Why the LiDAR side moves with `δ`
 //!
@@ -83,6 +84,7 @@
 //! S-PTAM against the ground truth): `τ` = 8.5 and 15, the two-stage translation error went from
 //! 7× its 3σ to 1.6×, the joint one to ≤ 1.1×; on the synthetic handheld cases `τ` ≈ 1.1–1.5.
 
+use super::noise_rounds::calibration_moved;
 use nalgebra::{DMatrix, Matrix3, Matrix6, Vector6};
 use rigcal_engine::{
     EngineError, Factor, FactorGraph, Key, Optimizer, RobustKernel, SolverOptions, Termination, Values, Variable,
@@ -556,6 +558,7 @@ fn solve_rounds(
     holds: &[DirectionalPriorSE3],
 ) -> Result<(Values, Vec<HandEyeFactor>, f64, usize), RefineError> {
     let mut factors = build_factors(input, settings, &values)?;
+    let segments = input.pairs.iter().map(|p| p.segment + 1).max().unwrap_or(1);
     let mut cost = 0.0;
     let mut iterations = 0;
     for _round in 0..2 {
@@ -579,8 +582,13 @@ fn solve_rounds(
         }
         cost = summary.final_cost;
         iterations = summary.iterations;
-        values = opt.values();
+        let built_at = std::mem::replace(&mut values, opt.values());
         factors = build_factors(input, settings, &values)?;
+        // Solved again at the re-propagated noise only if the calibration moved enough to
+        // change it (`noise_rounds`).
+        if !calibration_moved(&built_at, &values, segments) {
+            break;
+        }
     }
     Ok((values, factors, cost, iterations))
 }

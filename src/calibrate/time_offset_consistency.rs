@@ -125,8 +125,8 @@ pub fn check_time_offset_consistency(
     }
     // The halves share no pair: the second starts after the first's last start.
     let (first, second) = kept.split_at(half);
-    let mut estimates = Vec::with_capacity(2);
-    for half_pairs in [first, second] {
+    // The two halves are independent problems: solved side by side.
+    let solve_half = |half_pairs: &[PairStamps]| -> Result<Option<(f64, f64)>, RefineError> {
         // The half's VO segments, renumbered from 0 (a segment the half does not see would be
         // an unconstrained scale), each starting at the whole recording's scale.
         let mut segments: Vec<usize> = half_pairs.iter().map(|p| p.segment).collect();
@@ -151,19 +151,18 @@ pub fn check_time_offset_consistency(
             },
             settings,
         );
-        let r = match refined {
-            Ok(r) => r,
-            Err(RefineError::Engine(EngineError::Interrupted)) => {
-                return Err(RefineError::Engine(EngineError::Interrupted))
-            }
+        match refined {
+            Ok(r) => Ok(r.time_offset_std.filter(|_| r.time_offset.is_finite()).map(|std| (r.time_offset, std))),
+            Err(RefineError::Engine(EngineError::Interrupted)) => Err(RefineError::Engine(EngineError::Interrupted)),
             // A half the solver cannot handle (too little motion in it) is no evidence either way.
-            Err(_) => return Ok(None),
-        };
-        let (Some(std), true) = (r.time_offset_std, r.time_offset.is_finite()) else {
-            return Ok(None);
-        };
-        estimates.push((r.time_offset, std));
-    }
+            Err(_) => Ok(None),
+        }
+    };
+    let (a, b) = rayon::join(|| solve_half(first), || solve_half(second));
+    let (Some(a), Some(b)) = (a?, b?) else {
+        return Ok(None);
+    };
+    let estimates = [a, b];
     let ((d1, s1), (d2, s2)) = (estimates[0], estimates[1]);
     let combined = (s1 * s1 + s2 * s2).sqrt();
     let z = if combined > 0.0 { (d1 - d2).abs() / combined } else { f64::INFINITY };

@@ -36,9 +36,11 @@
 //!
 //! Noise models that depend on the estimate (the prior's covariance moved by `X`, the VO speed
 //! computed with the scale) are recomputed at the solution and the problem solved again
-//! (two rounds).
+//! (two rounds), unless the calibration variables moved too little to change them
+//! (`noise_rounds`).
 
 use super::keyframes::{select_keyframes, KeyFrames};
+use super::noise_rounds::calibration_moved;
 use super::refine::{scale_key, EXTRINSIC_KEY, TIME_OFFSET_KEY};
 use nalgebra::{DMatrix, Matrix6};
 use rigcal_engine::Factor;
@@ -99,7 +101,9 @@ impl FusionSettings {
             keyframe_interval_s: 0.0,
             time_margin_s: 0.2,
             outlier_chi2: 16.81,
-            solver: SolverOptions { function_tolerance: 1e-12, max_iterations: 50, ..SolverOptions::default() },
+            // LM converges linearly here (the robust VO kernel): each iteration past 1e-10
+            // relative changes the cost by < 1e-6 of σ² (measured on the 10-minute recording).
+            solver: SolverOptions { function_tolerance: 1e-10, max_iterations: 50, ..SolverOptions::default() },
             should_stop: || false,
         }
     }
@@ -366,8 +370,13 @@ pub fn fuse(input: &FusionInput, settings: &FusionSettings) -> Result<Fused, Fus
         }
         cost = summary.final_cost;
         iterations = summary.iterations;
-        values = opt.values();
+        let built_at = std::mem::replace(&mut values, opt.values());
         built = build(input, settings, &keyframes, &values)?;
+        // Solved again at the re-propagated noise only if the calibration moved enough to
+        // change it (`noise_rounds`).
+        if !calibration_moved(&built_at, &values, segments) {
+            break;
+        }
     }
 
     // Marginal covariance of the estimated calibration variables.
