@@ -162,6 +162,39 @@ pub fn extrinsic_from_planes(camera: &[Plane], lidar: &[Plane]) -> Result<SE3, P
     Ok(SE3::new(SO3::from_matrix(&r), t))
 }
 
+/// The two poses of a board factor (`[T_lidar_camera, T_camera_board]`) and the rotations its
+/// per-point geometry uses; shared with [`crate::lidar_board_range::LidarBoardRangeFactor`].
+pub(crate) struct BoardGeometry {
+    /// `T_lidar_camera`.
+    pub t_lc: SE3,
+    /// `T_camera_board`.
+    pub t_cb: SE3,
+    /// `R_lcᵀ`.
+    pub r_lc_t: Matrix3<f64>,
+    /// `R_cbᵀ`.
+    pub r_cb_t: Matrix3<f64>,
+    /// Row z of `R_cbᵀ` (the board normal's row, used by the extrinsic block).
+    pub ez_rcbt: nalgebra::RowVector3<f64>,
+}
+
+impl BoardGeometry {
+    /// From the factor's two variables.
+    pub fn new(vars: &[&dyn Variable]) -> Result<Self, FactorError> {
+        let t_lc = *variable_as::<SE3>(vars, 0)?;
+        let t_cb = *variable_as::<SE3>(vars, 1)?;
+        let r_lc_t: Matrix3<f64> = t_lc.rotation.matrix().transpose();
+        let r_cb_t: Matrix3<f64> = t_cb.rotation.matrix().transpose();
+        let ez_rcbt = r_cb_t.row(2).into_owned();
+        Ok(Self { t_lc, t_cb, r_lc_t, r_cb_t, ez_rcbt })
+    }
+
+    /// A LiDAR point in the camera frame and in the board frame: `(p_c, q)`.
+    pub fn camera_and_board(&self, p: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        let p_c = self.r_lc_t * (p - self.t_lc.translation);
+        (p_c, self.r_cb_t * (p_c - self.t_cb.translation))
+    }
+}
+
 /// Point-to-board-plane distances of LiDAR points; see the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct LidarBoardPlaneFactor {
@@ -217,15 +250,10 @@ impl Factor for LidarBoardPlaneFactor {
         residual: &mut [f64],
         mut jacobian: Option<DMatrixViewMut<'_, f64>>,
     ) -> Result<(), FactorError> {
-        let t_lc = variable_as::<SE3>(vars, 0)?;
-        let t_cb = variable_as::<SE3>(vars, 1)?;
-        let r_lc_t: Matrix3<f64> = t_lc.rotation.matrix().transpose();
-        let r_cb_t: Matrix3<f64> = t_cb.rotation.matrix().transpose();
-        // Row z of R_cbᵀ, used by the extrinsic block.
-        let ez_rcbt = r_cb_t.row(2).into_owned();
+        let g = BoardGeometry::new(vars)?;
+        let ez_rcbt = g.ez_rcbt;
         for (k, p) in self.points.iter().enumerate() {
-            let p_c = r_lc_t * (p - t_lc.translation);
-            let q = r_cb_t * (p_c - t_cb.translation);
+            let (p_c, q) = g.camera_and_board(p);
             residual[k] = q.z;
             if let Some(jac) = jacobian.as_mut() {
                 // e_zᵀ R_cbᵀ [p_c^, −I].

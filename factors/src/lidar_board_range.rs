@@ -26,11 +26,10 @@
 //! `|d_b,z| < MIN_INCIDENCE_COS`. Validation: at least 3 finite, non-zero points that span a
 //! plane, and a finite positive `σ`.
 
-use crate::lidar_board_plane::PlaneError;
-use nalgebra::{DMatrixViewMut, Matrix3, Vector3};
-use rigcal_engine::factor::variable_as;
+use crate::lidar_board_plane::{BoardGeometry, LidarBoardPlaneFactor, PlaneError};
+use nalgebra::{DMatrixViewMut, Vector3};
 use rigcal_engine::lie::so3::hat;
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, RobustKernel, Variable, SE3};
+use rigcal_engine::{Factor, FactorError, Key, NoiseModel, RobustKernel, Variable};
 use serde::{Deserialize, Serialize};
 
 /// Smallest `|cos|` of the angle between a ray and the board normal for which the range
@@ -40,12 +39,9 @@ pub const MIN_INCIDENCE_COS: f64 = 0.05;
 /// Range errors of LiDAR board returns; see the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct LidarBoardRangeFactor {
-    keys: [Key; 2],
-    /// The LiDAR points on the board (LiDAR frame, metres).
-    pub points: Vec<Vector3<f64>>,
-    noise: NoiseModel,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    robust: Option<RobustKernel>,
+    /// The same keys, points, noise (`σ` on each range) and kernel as the plane factor: only
+    /// the residual differs.
+    board: LidarBoardPlaneFactor,
 }
 
 impl LidarBoardRangeFactor {
@@ -58,34 +54,37 @@ impl LidarBoardRangeFactor {
         range_sigma: f64,
     ) -> Result<Self, PlaneError> {
         // The plane factor's validation (count, finiteness, collinearity, sigma).
-        crate::lidar_board_plane::LidarBoardPlaneFactor::new(lidar_camera, camera_board, points, range_sigma)?;
+        let board = LidarBoardPlaneFactor::new(lidar_camera, camera_board, points, range_sigma)?;
         if let Some(k) = points.iter().position(|p| p.norm() < 1e-9) {
             return Err(PlaneError::Degenerate(format!("point {k} is at the sensor origin (no ray direction)")));
         }
-        let noise = NoiseModel::isotropic(points.len(), range_sigma).map_err(|_| PlaneError::BadSigma(range_sigma))?;
-        Ok(Self { keys: [lidar_camera, camera_board], points: points.to_vec(), noise, robust: None })
+        Ok(Self { board })
     }
 
     /// The same factor with a robust kernel (on the whole set's squared error).
-    pub fn with_robust(mut self, kernel: RobustKernel) -> Self {
-        self.robust = Some(kernel);
-        self
+    pub fn with_robust(self, kernel: RobustKernel) -> Self {
+        Self { board: self.board.with_robust(kernel) }
+    }
+
+    /// The LiDAR points on the board (LiDAR frame, metres).
+    pub fn points(&self) -> &[Vector3<f64>] {
+        &self.board.points
     }
 }
 
 #[typetag::serde]
 impl Factor for LidarBoardRangeFactor {
     fn keys(&self) -> &[Key] {
-        &self.keys
+        self.board.keys()
     }
     fn residual_dim(&self) -> usize {
-        self.points.len()
+        self.board.residual_dim()
     }
     fn noise_model(&self) -> &NoiseModel {
-        &self.noise
+        self.board.noise_model()
     }
     fn robust_kernel(&self) -> Option<&RobustKernel> {
-        self.robust.as_ref()
+        self.board.robust_kernel()
     }
     fn evaluate(
         &self,
@@ -93,16 +92,12 @@ impl Factor for LidarBoardRangeFactor {
         residual: &mut [f64],
         mut jacobian: Option<DMatrixViewMut<'_, f64>>,
     ) -> Result<(), FactorError> {
-        let t_lc = variable_as::<SE3>(vars, 0)?;
-        let t_cb = variable_as::<SE3>(vars, 1)?;
-        let r_lc_t: Matrix3<f64> = t_lc.rotation.matrix().transpose();
-        let r_cb_t: Matrix3<f64> = t_cb.rotation.matrix().transpose();
-        let ez_rcbt = r_cb_t.row(2).into_owned();
-        for (k, p) in self.points.iter().enumerate() {
-            let p_c = r_lc_t * (p - t_lc.translation);
-            let q = r_cb_t * (p_c - t_cb.translation);
-            let d_c = r_lc_t * p.normalize();
-            let d_b = r_cb_t * d_c;
+        let g = BoardGeometry::new(vars)?;
+        let ez_rcbt = g.ez_rcbt;
+        for (k, p) in self.points().iter().enumerate() {
+            let (p_c, q) = g.camera_and_board(p);
+            let d_c = g.r_lc_t * p.normalize();
+            let d_b = g.r_cb_t * d_c;
             if d_b.z.abs() < MIN_INCIDENCE_COS {
                 return Err(FactorError::Undefined(format!(
                     "ray {k} runs within {:.1}° of the board plane",
@@ -139,7 +134,7 @@ mod tests {
     use nalgebra::Vector6;
     use rand::{rngs::StdRng, Rng, SeedableRng};
     use rigcal_engine::numeric::check_jacobians;
-    use rigcal_engine::SO3;
+    use rigcal_engine::{SE3, SO3};
 
     /// Board returns: rays from the LiDAR origin to board points, with range noise.
     fn returns(rng: &mut StdRng, t_lc: &SE3, t_cb: &SE3, n: usize, sigma: f64) -> Vec<Vector3<f64>> {

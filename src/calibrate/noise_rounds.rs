@@ -44,13 +44,14 @@ pub fn calibration_moved(before: &Values, after: &Values, segments: usize) -> bo
     let scalar = |v: &Values, k| v.get::<VectorVariable>(k).and_then(|s| s.0.iter().next().copied());
     for k in (0..segments).map(scale_key) {
         if let (Some(a), Some(b)) = (scalar(before, k), scalar(after, k)) {
-            if !((b - a).abs() <= SCALE_TOLERANCE * a.abs()) {
+            // (NaN counts as moved.)
+            if (b - a).abs().is_nan() || (b - a).abs() > SCALE_TOLERANCE * a.abs() {
                 return true;
             }
         }
     }
     if let (Some(a), Some(b)) = (scalar(before, TIME_OFFSET_KEY), scalar(after, TIME_OFFSET_KEY)) {
-        if !((b - a).abs() <= TIME_OFFSET_TOLERANCE_S) {
+        if (b - a).abs().is_nan() || (b - a).abs() > TIME_OFFSET_TOLERANCE_S {
             return true;
         }
     }
