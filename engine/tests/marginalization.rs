@@ -3,6 +3,9 @@
 //! `MarginalPrior`'s Jacobian matches central differences; undetermined directions give a prior
 //! of reduced rank, never NaN.
 
+mod common;
+
+use common::LinearFactor;
 use nalgebra::{DMatrix, DMatrixViewMut, DVector, Vector2, Vector3, Vector6};
 use rand::{rngs::StdRng, Rng, SeedableRng};
 use rigcal_engine::factor::variable_as;
@@ -55,48 +58,6 @@ impl Factor for TestBetween {
 }
 
 /// `Σ_i A_i x_i − z` on vector variables: a linear factor.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-struct Linear {
-    keys: Vec<Key>,
-    a: Vec<DMatrix<f64>>,
-    z: DVector<f64>,
-    noise: NoiseModel,
-}
-
-#[typetag::serde(name = "MarginalizationTestLinear")]
-impl Factor for Linear {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
-    fn residual_dim(&self) -> usize {
-        self.z.len()
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn evaluate(
-        &self,
-        vars: &[&dyn Variable],
-        residual: &mut [f64],
-        jacobian: Option<DMatrixViewMut<'_, f64>>,
-    ) -> Result<(), FactorError> {
-        let mut r = -self.z.clone();
-        for (i, a) in self.a.iter().enumerate() {
-            let x = variable_as::<VectorVariable>(vars, i)?;
-            r += a * &x.0;
-        }
-        residual.copy_from_slice(r.as_slice());
-        if let Some(mut j) = jacobian {
-            let mut o = 0;
-            for a in &self.a {
-                j.columns_mut(o, a.ncols()).copy_from(a);
-                o += a.ncols();
-            }
-        }
-        Ok(())
-    }
-}
-
 fn x(i: u64) -> Key {
     Key::symbol('x', i)
 }
@@ -250,21 +211,21 @@ fn linear_problem(seed: u64) -> (FactorGraph, Values) {
     let mut rng = StdRng::seed_from_u64(seed);
     let mut mat = |r: usize, c: usize| DMatrix::from_fn(r, c, |_, _| rng.random_range(-1.0..1.0));
     let mut graph = FactorGraph::new();
-    graph.add(Linear {
+    graph.add(LinearFactor {
         keys: vec![v(0)],
         a: vec![mat(3, 3) + DMatrix::identity(3, 3) * 2.0],
         z: DVector::from_fn(3, |i, _| i as f64),
         noise: NoiseModel::isotropic(3, 0.5).unwrap(),
     });
     for i in 0..6 {
-        graph.add(Linear {
+        graph.add(LinearFactor {
             keys: vec![v(i), v(i + 1)],
             a: vec![mat(4, 3), mat(4, 3)],
             z: DVector::from_fn(4, |k, _| (k as f64 - 1.5) * 0.3 + i as f64),
             noise: NoiseModel::diagonal(&[0.3, 0.4, 0.5, 0.6]).unwrap(),
         });
     }
-    graph.add(Linear {
+    graph.add(LinearFactor {
         keys: vec![v(1), v(4)],
         a: vec![mat(2, 3), mat(2, 3)],
         z: DVector::from_vec(vec![1.0, -1.0]),
@@ -422,13 +383,13 @@ fn undetermined_directions_give_a_prior_of_reduced_rank() {
     let one = |a: f64| DMatrix::from_row_slice(1, 1, &[a]);
     let (z1, z2) = (0.4, -0.3);
     let mut graph = FactorGraph::new();
-    graph.add(Linear {
+    graph.add(LinearFactor {
         keys: vec![m, r0],
         a: vec![row(1.0, 0.0), one(-1.0)],
         z: DVector::from_vec(vec![z1]),
         noise: NoiseModel::unit(1),
     });
-    graph.add(Linear {
+    graph.add(LinearFactor {
         keys: vec![m, r1],
         a: vec![row(1.0, 0.0), one(-1.0)],
         z: DVector::from_vec(vec![z2]),

@@ -3,6 +3,9 @@
 //! missing gauge raises the damping or is reported with the variables involved, never as a NaN
 //! result; every run says which criterion ended it.
 
+mod common;
+
+use common::LinearFactor;
 use nalgebra::DMatrixViewMut;
 use rigcal_engine::factor::variable_as;
 use rigcal_engine::{
@@ -81,51 +84,6 @@ impl Factor for AtanFactor {
 
 /// `x_b − x_a − z` on scalar `VectorVariable`s, or `x_a − z` with one key (a prior); only the
 /// first coordinate of 2-vectors is measured when `partial` (the second is unobserved).
-#[derive(Debug, Serialize, Deserialize)]
-struct Difference {
-    keys: Vec<Key>,
-    z: f64,
-    noise: NoiseModel,
-}
-
-#[typetag::serde]
-impl Factor for Difference {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
-    fn residual_dim(&self) -> usize {
-        1
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn evaluate(
-        &self,
-        vars: &[&dyn Variable],
-        residual: &mut [f64],
-        jacobian: Option<DMatrixViewMut<'_, f64>>,
-    ) -> Result<(), FactorError> {
-        let a = variable_as::<VectorVariable>(vars, 0)?;
-        let da = a.0.len();
-        if self.keys.len() == 1 {
-            residual[0] = a.0[0] - self.z;
-            if let Some(mut j) = jacobian {
-                j.fill(0.0);
-                j[(0, 0)] = 1.0;
-            }
-            return Ok(());
-        }
-        let b = variable_as::<VectorVariable>(vars, 1)?;
-        residual[0] = b.0[0] - a.0[0] - self.z;
-        if let Some(mut j) = jacobian {
-            j.fill(0.0);
-            j[(0, 0)] = -1.0;
-            j[(0, da)] = 1.0;
-        }
-        Ok(())
-    }
-}
-
 fn unit() -> NoiseModel {
     NoiseModel::isotropic(1, 1.0).unwrap()
 }
@@ -189,8 +147,8 @@ fn a_step_to_a_point_with_a_non_finite_jacobian_is_rejected() {
 fn an_unobserved_variable_raises_damping_or_is_named() {
     // x0 = [a, b] with only `a` measured; x1 − x0 measured on the first coordinate.
     let mut g = FactorGraph::new();
-    g.add(Difference { keys: vec![Key(0)], z: 1.0, noise: unit() });
-    g.add(Difference { keys: vec![Key(0), Key(1)], z: 2.0, noise: unit() });
+    g.add(LinearFactor::coordinate_difference(&[Key(0)], &[2], &[0], 1.0, 1.0));
+    g.add(LinearFactor::coordinate_difference(&[Key(0), Key(1)], &[2, 1], &[0], 2.0, 1.0));
     let mut v = Values::new();
     v.insert(Key(0), VectorVariable::from_slice(&[0.0, 5.0])).unwrap();
     v.insert(Key(1), VectorVariable::from_slice(&[0.0])).unwrap();
@@ -227,7 +185,7 @@ fn a_missing_gauge_gives_a_finite_result_and_a_refused_covariance() {
     for k in 0..20u64 {
         v.insert(Key(k), VectorVariable::from_slice(&[k as f64 * 0.3])).unwrap();
         if k > 0 {
-            g.add(Difference { keys: vec![Key(k - 1), Key(k)], z: 1.0, noise: unit() });
+            g.add(LinearFactor::coordinate_difference(&[Key(k - 1), Key(k)], &[1, 1], &[0], 1.0, 1.0));
         }
     }
     for solver in [SolverKind::LevenbergMarquardt, SolverKind::Dogleg, SolverKind::GaussNewton] {
