@@ -41,6 +41,9 @@ fn main() {
             let detail: Vec<String> = stages.iter().map(|(st, t)| format!("{st:?} {t:.3}")).collect();
             match r {
                 Ok(r) => {
+                    for w in &r.warnings {
+                        eprintln!("  {mode}, {camera_rate} Hz: warning: {w}");
+                    }
                     let e = CalibrationError::between(&s.extrinsic, &r.extrinsic);
                     println!(
                         "| {} LiDAR poses, {} camera poses ({camera_rate} Hz) | {mode} | {total:.3} s | {:.4}° / {:.2} mm | {} |",
