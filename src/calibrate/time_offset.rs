@@ -29,8 +29,9 @@
 //! 3. The best `δ` refined by a parabola through the peak and its neighbours.
 //!
 //! The result keeps the whole correlation curve (for the report's plot), the peak value and the
-//! ratio of the best secondary peak to the main one (an ambiguity measure: periodic motion gives
-//! several similar peaks). A flat angular speed (too little rotation change) or too short an
+//! ratio of the best secondary peak (another local maximum of the curve, away from the main
+//! one) to the main one (an ambiguity measure: periodic motion gives several similar peaks; a
+//! broad single peak, as slow motion gives, does not count). A flat angular speed (too little rotation change) or too short an
 //! overlap is an error, not a guess.
 
 use rigcal_engine::SE3;
@@ -78,7 +79,8 @@ pub struct TimeOffsetEstimate {
     pub offset_s: f64,
     /// Correlation at the peak (−1 … 1).
     pub peak_correlation: f64,
-    /// Best correlation at least `4 · smoothing_s` away from the peak, relative to the peak.
+    /// The highest other local maximum of the curve, at least `4 · smoothing_s` away from the
+    /// peak, relative to the peak (0 when there is none).
     pub secondary_peak_ratio: f64,
     /// The curve `(δ, correlation)`.
     pub curve: Vec<(f64, f64)>,
@@ -255,6 +257,18 @@ fn correlation(lidar: &Gridded, camera: &Shifted, j: i64, min_overlap: f64, stri
     (vx > 0.0 && vy > 0.0).then(|| cov / (vx * vy).sqrt())
 }
 
+/// The highest other peak of the correlation curve: the best interior local maximum (at least
+/// its two neighbours' value) more than `exclusion` seconds from the main peak at `d0`;
+/// `−∞` when there is none. A curve that only falls away from the main peak (slow motion
+/// gives a broad one) has no second peak, however high its values stay.
+fn secondary_peak(curve: &[(f64, f64)], d0: f64, exclusion: f64) -> f64 {
+    curve
+        .windows(3)
+        .filter(|w| (w[1].0 - d0).abs() > exclusion && w[1].1 >= w[0].1 && w[1].1 >= w[2].1)
+        .map(|w| w[1].1)
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
 /// Estimates `δ` (`t_lidar = t_camera + δ`) from the two trajectories; see the module
 /// documentation.
 pub fn estimate_time_offset(
@@ -325,8 +339,7 @@ pub fn estimate_time_offset(
         }
     }
     let exclusion = (4.0 * search.smoothing_s).max(4.0 * h);
-    let secondary =
-        curve.iter().filter(|(d, _)| (d - d0).abs() > exclusion).map(|(_, c)| *c).fold(f64::NEG_INFINITY, f64::max);
+    let secondary = secondary_peak(&curve, d0, exclusion);
     let secondary_peak_ratio = if secondary.is_finite() && c0 > 0.0 { secondary / c0 } else { 0.0 };
     Ok(TimeOffsetEstimate { offset_s: offset, peak_correlation: c0, secondary_peak_ratio, curve })
 }
@@ -368,6 +381,20 @@ mod tests {
             assert!(e.peak_correlation > 0.99, "{}", e.peak_correlation);
             assert!(e.secondary_peak_ratio < 1.0);
         }
+    }
+
+    #[test]
+    fn a_broad_single_peak_has_no_secondary_peak_and_a_periodic_curve_has() {
+        let grid: Vec<f64> = (-100..=100).map(|j| j as f64 * 0.002).collect();
+        // Broad: falls slowly from 0.02 s, still 0.9 at the edges.
+        let broad: Vec<(f64, f64)> = grid.iter().map(|&d| (d, 1.0 - 2.0 * (d - 0.02).powi(2))).collect();
+        assert_eq!(secondary_peak(&broad, 0.02, 0.2), f64::NEG_INFINITY);
+        // Periodic (0.25 s): a second maximum of nearly the same height 0.25 s away.
+        let periodic: Vec<(f64, f64)> =
+            grid.iter().map(|&d| (d, 0.95 * (std::f64::consts::TAU * (d + 0.1) / 0.25).cos() - 0.1 * d * d)).collect();
+        let (d0, c0) = periodic.iter().copied().fold((0.0, f64::NEG_INFINITY), |a, b| if b.1 > a.1 { b } else { a });
+        let second = secondary_peak(&periodic, d0, 0.2);
+        assert!(second > 0.9 * c0, "main {c0} at {d0}, second {second}");
     }
 
     #[test]
