@@ -142,8 +142,10 @@ pub struct ObservabilityOutput {
 /// The time offset estimated on each half of the recording: whether the data determine it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TimeOffsetObservability {
-    /// The two halves agree within `threshold_sigma` of their combined σ. When `false`, the
-    /// reported `time_offset_std_s` is widened to the halves' spread.
+    /// The two halves agree within `threshold_sigma` of their combined σ, and (joint and
+    /// sliding-window modes) the mode's own δ agreed with the hand-eye refinement's. When
+    /// `false`, the reported `time_offset_std_s` is widened to the disagreement, and
+    /// `estimation.warnings` says which test failed.
     pub consistent: bool,
     /// `δ` of the first half and of the second, seconds.
     pub halves_s: [f64; 2],

@@ -105,8 +105,9 @@ pub struct PipelineSettings {
     /// size at high camera rates, and, where the VO noise is white per pose, give each VO step
     /// a baseline that keeps the scale from being biased low (`trajectory_fusion`).
     pub keyframe_interval_s: (f64, f64),
-    /// Threshold of the split-half consistency test of the time offset, in combined σ
-    /// ([`super::time_offset_consistency`]); infinite disables the test.
+    /// Threshold of the time offset's consistency tests (split halves, and the joint /
+    /// sliding-window δ against the refinement's), in combined σ
+    /// ([`super::time_offset_consistency`]); infinite disables both.
     pub time_offset_consistency_sigma: f64,
     /// Polled at every stage boundary: once it answers `true` the run ends with
     /// [`PipelineError::Interrupted`] (default: Ctrl-C, [`crate::interrupt::requested`]).
@@ -232,8 +233,9 @@ pub struct PipelineResult {
     /// configured (variance factor) and errors correlated in time (correlation factor), ≥ 1
     /// ([`super::refine`]); joint and sliding-window modes take the raw hand-eye problem's.
     pub covariance_inflation: f64,
-    /// The split-half test of the time offset (`None` when `δ` was given or the recording
-    /// too short for it); when inconsistent, `time_offset_std` is widened to the halves' spread.
+    /// The time offset's consistency tests (`None` when `δ` was given or the recording too
+    /// short for the split halves); when inconsistent, `time_offset_std` is widened to the
+    /// disagreement.
     pub time_offset_consistency: Option<TimeOffsetConsistency>,
 }
 
