@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Big inputs (issue 9): time and peak memory of rigcal on a 1,000,000-pose pose graph and on a
+"""Big inputs: time and peak memory of rigcal on a 1,000,000-pose pose graph and on a
 multi-GB MCAP recording, every stage its own subprocess of the release binary.
 
 1. **Pose graph** (``--poses``, default 1,000,000): a long helix of SE(3) poses (``--per-turn``

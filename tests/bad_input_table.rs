@@ -1,4 +1,4 @@
-//! The bad-input table of issue 9: the real `rigcal` binary on broken trajectories, bags and
+//! The bad-input table: the real `rigcal` binary on broken trajectories, bags and
 //! configs and on an output folder it cannot write. Every case must exit with code 2, print a
 //! specific message that names the file (and line / key / topic where there is one), and leave
 //! no output file behind (neither under its final name nor as a staged temporary).

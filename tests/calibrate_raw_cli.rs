@@ -1,4 +1,4 @@
-//! `rigcal calibrate` from raw scans + IMU + the camera's VO (issue 7): a short simulated garage
+//! `rigcal calibrate` from raw scans + IMU + the camera's VO: a short simulated garage
 //! walk (PointCloud2 with per-point times, 200 Hz IMU, TF, monocular VO) is recorded, a config
 //! names the scans and the IMU instead of a LiDAR trajectory, and the CLI runs the LiDAR-inertial
 //! odometry and the hand-eye pipeline end to end. The extrinsic, time offset and the odometry's

@@ -1,4 +1,4 @@
-//! Determinism (issue 9): the same input and config give bit-identical result files across
+//! Determinism: the same input and config give bit-identical result files across
 //! runs, across rayon pool sizes (`RAYON_NUM_THREADS`) and across the solver's thread options.
 
 use std::path::{Path, PathBuf};

@@ -1,4 +1,4 @@
-//! Issue 8, the two methods on one recording: `rigcal simulate configs/simulate_target.toml`
+//! The two methods on one recording: `rigcal simulate configs/simulate_target.toml`
 //! (a garage walk, then a checkerboard held still at 8 poses in front of the stopped rig) →
 //! `rigcal calibrate` with a trajectory pair and a `method = "target"` pair of the same sensors
 //! (`configs/target_comparison.toml` with its paths pointed at the simulated folder). The

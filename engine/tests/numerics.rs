@@ -1,4 +1,4 @@
-//! Numerical trouble (issue 9): trial steps into a region where a factor's residual or
+//! Numerical trouble: trial steps into a region where a factor's residual or
 //! Jacobian is not finite are rejected (the step, not the run); an unobserved variable or a
 //! missing gauge raises the damping or is reported with the variables involved, never as a NaN
 //! result; every run says which criterion ended it.

@@ -1,4 +1,4 @@
-//! Property tests of the Lie groups (issue 9): exp / log round trips, the adjoint identity and
+//! Property tests of the Lie groups: exp / log round trips, the adjoint identity and
 //! the right / left Jacobians of SO(3) and SE(3) against finite differences, on random
 //! tangent vectors (including near-zero and near-π rotations).
 

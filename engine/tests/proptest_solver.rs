@@ -1,4 +1,4 @@
-//! Property tests of the minimizers (issue 9): on random nonlinear problems (2D localization from
+//! Property tests of the minimizers: on random nonlinear problems (2D localization from
 //! ranges, with and without a robust kernel, from random starts) an accepted step never raises
 //! the cost, the final cost is at most the initial one, and the result is finite.
 

@@ -1,4 +1,4 @@
-//! Property tests of SE(3) interpolation (issue 9) on random trajectories with random,
+//! Property tests of SE(3) interpolation on random trajectories with random,
 //! non-uniform stamps: both interpolations pass through the samples, the geodesic is
 //! `T_k Exp(α ξ_k)` with the velocity `ξ_k / Δt`, the returned velocity is the derivative of the
 //! pose (finite differences), the pose is continuous across knots, and queries outside the

@@ -1,4 +1,4 @@
-//! Property tests of the trajectory writers and readers (issue 9): any trajectory written as
+//! Property tests of the trajectory writers and readers: any trajectory written as
 //! TUM, KITTI (+ times) or EuRoC reads back as the same trajectory (TUM / KITTI stamps and
 //! translations bit for bit, rotations to rounding, EuRoC stamps to the nanosecond), and a
 //! written file with one line broken is refused with an error naming that line.
