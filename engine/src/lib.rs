@@ -8,7 +8,9 @@
 //! It provides the Lie groups, the [`Variable`] / [`Values`] containers, the object-safe,
 //! serializable [`Factor`] trait, noise models, robust kernels, the block-sparse normal equations
 //! with a sparse Cholesky (faer) whose symbolic analysis is done once per problem, the
-//! Levenberg-Marquardt, Gauss-Newton and Powell-dogleg minimizers, and marginal covariances.
+//! Levenberg-Marquardt, Gauss-Newton and Powell-dogleg minimizers, marginal covariances, and
+//! the estimation of noise variance factors per group of factors from the data
+//! ([`variance_components`]).
 //!
 //! What it is not for: it knows nothing of sensors, file formats or calibration; those live in
 //! `rigcal-factors`, `rigcal-sensors` and `rigcal`.
@@ -30,8 +32,10 @@ pub mod numeric;
 pub mod optimizer;
 pub mod prior;
 pub mod robust;
+pub mod row_scaled;
 pub mod values;
 pub mod variable;
+pub mod variance_components;
 
 pub use covariance::MarginalCovariance;
 pub use error::EngineError;
@@ -45,5 +49,10 @@ pub use noise::{NoiseError, NoiseModel};
 pub use optimizer::{Optimizer, SolverKind, SolverOptions, Summary, Termination};
 pub use prior::VariablePrior;
 pub use robust::RobustKernel;
+pub use row_scaled::RowScaledFactor;
 pub use values::Values;
 pub use variable::{downcast, Point3, Variable, VectorVariable};
+pub use variance_components::{
+    estimate_variance_components, GroupEstimate, GroupId, NoiseGroups, VarianceComponentError,
+    VarianceComponentOptions, VarianceComponents, VarianceEstimator,
+};
