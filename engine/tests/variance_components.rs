@@ -364,7 +364,7 @@ struct PoseGraph {
 fn pose_graph(n: usize, seed: u64, k_r: f64, k_t: f64) -> PoseGraph {
     let mut rng = StdRng::seed_from_u64(seed);
     let (sr, st) = (k_r * SIGMA_R_NOMINAL, k_t * SIGMA_T_NOMINAL);
-    let mut noise = |rng: &mut StdRng| {
+    let noise = |rng: &mut StdRng| {
         let v: Vec<f64> = (0..6).map(|i| normal(rng) * if i < 3 { sr } else { st }).collect();
         SE3::exp(&Vector6::from_column_slice(&v))
     };
@@ -425,8 +425,10 @@ fn se3_rotation_and_translation_noise_are_recovered_and_the_covariance_is_consis
     let truth_s2 = [k_r * k_r, k_t * k_t];
     let (n, runs) = (60, 24);
     let mut estimates = vec![Vec::new(), Vec::new()];
+    let mut redundancies = vec![Vec::new(), Vec::new()];
     let (mut nees_vce, mut nees_nominal) = (Vec::new(), Vec::new());
     let mut iterations = Vec::new();
+    let mut run_means = Vec::new();
     let mut seconds = 0.0;
     for run in 0..runs {
         let p = pose_graph(n, 1000 + run, k_r, k_t);
@@ -441,12 +443,15 @@ fn se3_rotation_and_translation_noise_are_recovered_and_the_covariance_is_consis
             assert!(e.estimable && !e.clamped);
             assert!((e.chi2 - e.redundancy).abs() < 1e-5 * e.redundancy);
             estimates[g].push(e.variance_factor);
+            redundancies[g].push(e.redundancy);
         }
         let sum: f64 = res.groups.iter().map(|e| e.redundancy).sum();
         assert!((sum - (12 * n - 6 - 6 * n) as f64).abs() < 1e-9, "run {run}: {sum}");
         let keys: Vec<Key> = (0..n as u64).step_by(6).map(Key).collect();
         let cov = res.marginal_covariance(&keys).unwrap();
-        nees_vce.extend(nees(&res.values, &p.truth, &cov));
+        let run_nees = nees(&res.values, &p.truth, &cov);
+        run_means.push(run_nees.iter().sum::<f64>() / run_nees.len() as f64);
+        nees_vce.extend(run_nees);
         // The same problem with the nominal noise.
         let mut opt = Optimizer::new(&p.graph, &p.initial, &[], SolverOptions::default()).unwrap();
         opt.run().unwrap();
@@ -454,22 +459,24 @@ fn se3_rotation_and_translation_noise_are_recovered_and_the_covariance_is_consis
         nees_nominal.extend(nees(&opt.values(), &p.truth, &cov0));
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    let redundancy_per_group = (6 * n - 6) as f64 / 2.0;
     for g in 0..2 {
         let m = mean(&estimates[g]);
-        let single_sd = (2.0 / redundancy_per_group).sqrt();
+        // The relative standard deviation of σ̂² with `red` degrees of freedom is √(2 / red).
+        let sds: Vec<f64> = redundancies[g].iter().map(|r| (2.0 / r).sqrt()).collect();
         println!(
-            "group {g}: true σ² {:.4}, estimates mean {m:.5} (first run {:.5}, min {:.5}, max {:.5}), expected relative sd of one run {single_sd:.3}",
+            "group {g}: true σ² {:.4}, estimates mean {m:.5} (first run {:.5}, min {:.5}, max {:.5}), redundancy {:.1}, expected relative sd of one run {:.3}",
             truth_s2[g],
             estimates[g][0],
             estimates[g].iter().cloned().fold(f64::INFINITY, f64::min),
             estimates[g].iter().cloned().fold(0.0, f64::max),
+            mean(&redundancies[g]),
+            mean(&sds),
         );
         // Each run within 4 standard deviations, the mean of the runs within 4 of its own.
-        for (run, e) in estimates[g].iter().enumerate() {
-            assert!((e / truth_s2[g] - 1.0).abs() < 4.0 * single_sd, "group {g}, run {run}: {e} vs {}", truth_s2[g]);
+        for (run, (e, sd)) in estimates[g].iter().zip(&sds).enumerate() {
+            assert!((e / truth_s2[g] - 1.0).abs() < 4.0 * sd, "group {g}, run {run}: {e} vs {}", truth_s2[g]);
         }
-        let mean_sd = single_sd / (runs as f64).sqrt();
+        let mean_sd = mean(&sds) / (runs as f64).sqrt();
         assert!((m / truth_s2[g] - 1.0).abs() < 4.0 * mean_sd, "group {g}: mean {m} vs {}", truth_s2[g]);
     }
     let (a, b) = (mean(&nees_vce), mean(&nees_nominal));
@@ -477,6 +484,8 @@ fn se3_rotation_and_translation_noise_are_recovered_and_the_covariance_is_consis
         "NEES over {} pose estimates: {a:.3} with the estimated noise, {b:.1} with the nominal (dof 6); iterations {iterations:?}; {seconds:.2} s for {runs} estimations",
         nees_vce.len()
     );
+    let sd = (run_means.iter().map(|x| (x - a) * (x - a)).sum::<f64>() / (runs as f64 - 1.0)).sqrt();
+    println!("NEES: standard error of the mean over runs {:.3}", sd / (runs as f64).sqrt());
     // 24 runs × 10 poses (correlated within a run): the mean of χ²_6 samples is 6 ± ~0.5.
     assert!((a - 6.0).abs() < 1.0, "NEES {a}");
     assert!(b > 30.0, "the nominal noise should be inconsistent, NEES {b}");
@@ -560,4 +569,26 @@ fn bad_groupings_and_options_are_errors() {
     // A missing gauge is the engine's error, not numbers.
     let free = estimate_variance_components(&g, &v, &[], &groups, &o);
     assert!(free.is_err(), "{free:?}");
+}
+
+/// Timing of one estimation on a larger pose graph (run with `--ignored --nocapture`).
+#[test]
+#[ignore]
+fn timing_of_a_large_pose_graph() {
+    for n in [500, 2000] {
+        let p = pose_graph(n, 77, 5.0, 0.2);
+        let t = std::time::Instant::now();
+        let options = VarianceComponentOptions { tolerance: 1e-6, ..Default::default() };
+        let res = estimate_variance_components(&p.graph, &p.initial, &[], &p.groups, &options).unwrap();
+        println!(
+            "n = {n} poses ({} parameters, {} rows): {} iterations, {:.2} s total, {:.2} s solving, {:.2} s redundancies; σ² = {:?}",
+            res.free_parameters,
+            res.total_rows,
+            res.iterations,
+            t.elapsed().as_secs_f64(),
+            res.solve_seconds,
+            res.redundancy_seconds,
+            res.variance_factors()
+        );
+    }
 }
