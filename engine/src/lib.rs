@@ -33,6 +33,7 @@ pub mod optimizer;
 pub mod prior;
 pub mod robust;
 pub mod row_scaled;
+pub mod selected_inverse;
 pub mod values;
 pub mod variable;
 pub mod variance_components;

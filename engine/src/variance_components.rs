@@ -64,13 +64,12 @@
 //!
 //! `tr(J̃_g H⁻¹ J̃_gᵀ) = Σ_f Σ_{i ∈ rows of f in g} j̃_iᵀ Σ_f j̃_i`, where `Σ_f` is the joint
 //! covariance (the block of `H⁻¹`) of the free variables factor `f` touches. Every such block
-//! lies on the sparsity pattern of `H` (a factor couples all its variables), so only the
-//! entries of `H⁻¹` on that pattern are needed (a *selected inverse*). They are read from
-//! `H⁻¹ E_b` for the unit columns `E_b` of every variable block `b` some grouped factor
-//! touches: batches of right-hand sides solved with the engine's own factorization of `H`
-//! (the sparse Cholesky or the Schur complement the problem uses), keeping only the entries on
-//! the pattern. Memory is `O(nnz(H))`; time is one pair of triangular solves per needed scalar
-//! column. No dense inverse is formed.
+//! lies on the block sparsity pattern of `H` (a factor couples all its variables), so only the
+//! blocks of `H⁻¹` on that pattern are needed: a *selected inverse*
+//! ([`crate::selected_inverse`]: a block Cholesky factorization of `H` in a fill-reducing
+//! order and the Takahashi recursion on the pattern of the factor), `O(Σ_j |S_j|² d³)` work,
+//! the order of one factorization, and the memory of the factor. No dense inverse is formed
+//! and no column of `H⁻¹` is solved for.
 //!
 //! # Gauge and fixed variables
 //!
@@ -103,6 +102,7 @@ use crate::graph::FactorGraph;
 use crate::key::Key;
 use crate::optimizer::{Optimizer, SolverOptions, Summary};
 use crate::row_scaled::RowScaledFactor;
+use crate::selected_inverse::SelectedInverse;
 use crate::values::Values;
 use crate::variable::Variable;
 use nalgebra::DMatrix;
@@ -587,9 +587,6 @@ fn reweighted(
 /// Robust weights are floored at this value in the weighted model of the estimate.
 const ROBUST_WEIGHT_FLOOR: f64 = 1e-12;
 
-/// Right-hand sides per batch of the selected inverse.
-const BATCH: usize = 32;
-
 /// Redundancy and nominal χ² of every group at `values`, with the factors `sigma2` applied
 /// (module documentation, "Computing the redundancies").
 fn group_statistics(
@@ -614,47 +611,21 @@ fn group_statistics(
         weights[fi] = kernel.evaluate(s)[1];
     }
     let weighted = reweighted(graph, layout, sigma2, if any_kernel { Some(&weights) } else { None })?;
-    let mut opt = Optimizer::new(&weighted, values, fixed, solver.clone())?;
-    // Free scalar columns of every variable of the problem.
-    let mut columns: HashMap<Key, (usize, usize)> = HashMap::new();
+    let opt = Optimizer::new(&weighted, values, fixed, solver.clone())?;
+    let st = &opt.structure;
+    // Block, scalar offset and dimension of every free variable of the problem.
+    let mut blocks_of: HashMap<Key, usize> = HashMap::new();
+    let mut key_of_block = vec![Key(0); st.block_dims.len()];
     for (i, k) in opt.keys.iter().enumerate() {
         if let Some(b) = opt.var_block[i] {
-            let b = b as usize;
-            columns.insert(*k, (opt.structure.block_offsets[b], opt.structure.block_dims[b]));
+            blocks_of.insert(*k, b as usize);
+            key_of_block[b as usize] = *k;
         }
     }
-    let grouped: Vec<bool> = layout.row_group.iter().map(|r| r.iter().any(|g| g.is_some())).collect();
-    let mut needed = vec![false; opt.structure.n];
+    // Whitened residual and free-column Jacobian of every factor; H = Σ J̃ᵀ J̃ by blocks.
+    let mut linear: Vec<(Vec<f64>, DMatrix<f64>, Vec<(usize, usize)>)> = Vec::with_capacity(weighted.len());
+    let mut h: HashMap<(usize, usize), DMatrix<f64>> = HashMap::new();
     for (fi, f) in weighted.factors().iter().enumerate() {
-        if grouped[fi] {
-            for k in f.keys() {
-                if let Some(&(o, d)) = columns.get(k) {
-                    needed[o..o + d].iter_mut().for_each(|x| *x = true);
-                }
-            }
-        }
-    }
-    let z = selected_inverse(&mut opt, &needed)?;
-    let s = &opt.structure;
-    let entry = |a: usize, b: usize| -> f64 {
-        let (r, c) = if a <= b { (a, b) } else { (b, a) };
-        let rows = &s.row_idx[s.col_ptr[c]..s.col_ptr[c + 1]];
-        match rows.binary_search(&r) {
-            Ok(p) => z[s.col_ptr[c] + p],
-            Err(_) => f64::NAN,
-        }
-    };
-    let ng = sigma2.len();
-    let mut stats = GroupStats {
-        redundancy: vec![0.0; ng],
-        chi2_nominal: vec![0.0; ng],
-        total_rows: layout.row_group.iter().map(|r| r.len()).sum(),
-        free_parameters: s.n,
-    };
-    for (fi, f) in weighted.factors().iter().enumerate() {
-        if !grouped[fi] {
-            continue;
-        }
         let vars = factor_variables(&weighted, fi, values)?;
         let m = f.residual_dim();
         let width: usize = vars.iter().map(|v| v.dim()).sum();
@@ -664,22 +635,62 @@ fn group_statistics(
             .map_err(|e| EngineError::BadFactor { factor: fi, message: e.to_string() })?;
         f.noise_model().whiten(&mut r);
         f.noise_model().whiten_jacobian(jac.as_view_mut());
-        // (local Jacobian column, global column) of the free variables.
-        let mut cols = Vec::with_capacity(width);
+        // (block, column in `jf`) of each free variable; `jf` keeps the free columns only.
+        let mut free = Vec::new();
+        let mut keep = Vec::with_capacity(width);
         let mut local = 0;
         for (k, v) in f.keys().iter().zip(&vars) {
-            if let Some(&(o, d)) = columns.get(k) {
-                cols.extend((0..d).map(|c| (local + c, o + c)));
+            if let Some(&b) = blocks_of.get(k) {
+                free.push((b, keep.len()));
+                keep.extend(local..local + v.dim());
             }
             local += v.dim();
         }
-        let sigma_f = DMatrix::from_fn(cols.len(), cols.len(), |a, b| entry(cols[a].1, cols[b].1));
-        let jf = DMatrix::from_fn(m, cols.len(), |i, a| jac[(i, cols[a].0)]);
-        let js = &jf * &sigma_f;
+        let jf = DMatrix::from_fn(m, keep.len(), |i, c| jac[(i, keep[c])]);
+        if jf.iter().chain(&r).any(|x| !x.is_finite()) {
+            return Err(EngineError::BadFactor {
+                factor: fi,
+                message: format!("{}: residual or Jacobian not finite at the solution", f.type_name()),
+            });
+        }
+        for &(ba, oa) in &free {
+            for &(bb, ob) in &free {
+                if ba <= bb {
+                    let (da, db) = (st.block_dims[ba], st.block_dims[bb]);
+                    let prod = jf.columns(oa, da).transpose() * jf.columns(ob, db);
+                    *h.entry((ba, bb)).or_insert_with(|| DMatrix::zeros(da, db)) += prod;
+                }
+            }
+        }
+        linear.push((r, jf, free));
+    }
+    let z = SelectedInverse::new(&st.block_dims, &st.block_col_ptr, &st.block_rows, &h)
+        .map_err(|b| EngineError::Indeterminate { keys: vec![key_of_block[b]] })?;
+    let ng = sigma2.len();
+    let mut stats = GroupStats {
+        redundancy: vec![0.0; ng],
+        chi2_nominal: vec![0.0; ng],
+        total_rows: layout.row_group.iter().map(|r| r.len()).sum(),
+        free_parameters: st.n,
+    };
+    for (fi, (r, jf, free)) in linear.iter().enumerate() {
+        if !grouped(&layout.row_group[fi]) {
+            continue;
+        }
+        // Σ_f: the joint covariance of the factor's free variables.
+        let mut sigma_f = DMatrix::<f64>::zeros(jf.ncols(), jf.ncols());
+        for &(ba, oa) in free {
+            for &(bb, ob) in free {
+                let block =
+                    z.block(ba, bb).ok_or_else(|| EngineError::Linear("selected inverse lacks a block".into()))?;
+                sigma_f.view_mut((oa, ob), (block.nrows(), block.ncols())).copy_from(&block);
+            }
+        }
+        let js = jf * &sigma_f;
         for (i, g) in layout.row_group[fi].iter().enumerate() {
             let Some(g) = *g else { continue };
-            let h = js.row(i).dot(&jf.row(i));
-            stats.redundancy[g] += 1.0 - h;
+            let hi = js.row(i).dot(&jf.row(i));
+            stats.redundancy[g] += 1.0 - hi;
             // r is whitened by √w W / σ_g: the nominal χ² is σ_g² times its square.
             stats.chi2_nominal[g] += r[i] * r[i] * sigma2[g];
         }
@@ -709,36 +720,7 @@ fn factor_variables<'v>(
         .collect()
 }
 
-/// The entries of `H⁻¹` on the upper pattern of `H` in the scalar columns flagged `needed`
-/// (values aligned with `structure.row_idx`; other entries 0), from batches of solves with
-/// the problem's factorization of `H` at its current values.
-fn selected_inverse(opt: &mut Optimizer<'_>, needed: &[bool]) -> Result<Vec<f64>, EngineError> {
-    opt.linearize();
-    if let Err(col) = opt.factorize_damped(0.0) {
-        return Err(EngineError::Indeterminate { keys: opt.keys_of_columns(&[col]) });
-    }
-    let n = opt.structure.n;
-    let cols: Vec<usize> = (0..n).filter(|&c| needed[c]).collect();
-    let mut z = vec![0.0; opt.structure.nnz()];
-    let mut rhs = vec![0.0; n * BATCH.min(cols.len().max(1))];
-    for chunk in cols.chunks(BATCH) {
-        let k = chunk.len();
-        let rhs = &mut rhs[..n * k];
-        rhs.iter_mut().for_each(|x| *x = 0.0);
-        for (j, &c) in chunk.iter().enumerate() {
-            rhs[j * n + c] = 1.0;
-        }
-        opt.linear.solve_many_in_place(rhs, k);
-        let s = &opt.structure;
-        for (j, &c) in chunk.iter().enumerate() {
-            for p in s.col_ptr[c]..s.col_ptr[c + 1] {
-                z[p] = rhs[j * n + s.row_idx[p]];
-            }
-        }
-    }
-    if z.iter().any(|x| !x.is_finite()) {
-        let keys = opt.keys.clone();
-        return Err(EngineError::Indeterminate { keys });
-    }
-    Ok(z)
+/// `true` if some row of the factor is in a group.
+fn grouped(rows: &[Option<usize>]) -> bool {
+    rows.iter().any(|g| g.is_some())
 }
