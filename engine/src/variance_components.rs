@@ -483,8 +483,8 @@ pub fn estimate_variance_components(
         let t = Instant::now();
         let stats = group_statistics(graph, &layout, &sigma2, &values, fixed, &options.solver)?;
         redundancy_seconds += t.elapsed().as_secs_f64();
-        for g in 0..ng {
-            estimable[g] = stats.redundancy[g] >= options.min_redundancy && stats.chi2_nominal[g].is_finite();
+        for (e, (red, q)) in estimable.iter_mut().zip(stats.redundancy.iter().zip(&stats.chi2_nominal)) {
+            *e = *red >= options.min_redundancy && q.is_finite();
         }
         if converged || iterations >= options.max_iterations {
             let total_redundancy = stats.total_rows as f64 - stats.free_parameters as f64;
@@ -623,7 +623,7 @@ fn group_statistics(
         }
     }
     // Whitened residual and free-column Jacobian of every factor; H = Σ J̃ᵀ J̃ by blocks.
-    let mut linear: Vec<(Vec<f64>, DMatrix<f64>, Vec<(usize, usize)>)> = Vec::with_capacity(weighted.len());
+    let mut linear: Vec<FactorLinearization> = Vec::with_capacity(weighted.len());
     let mut h: HashMap<(usize, usize), DMatrix<f64>> = HashMap::new();
     for (fi, f) in weighted.factors().iter().enumerate() {
         let vars = factor_variables(&weighted, fi, values)?;
@@ -719,6 +719,10 @@ fn factor_variables<'v>(
         })
         .collect()
 }
+
+/// A factor at the solution: whitened residual, Jacobian of its free variables, and
+/// `(block, first column)` of each free variable in it.
+type FactorLinearization = (Vec<f64>, DMatrix<f64>, Vec<(usize, usize)>);
 
 /// `true` if some row of the factor is in a group.
 fn grouped(rows: &[Option<usize>]) -> bool {

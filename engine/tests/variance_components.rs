@@ -5,7 +5,7 @@
 //!   independent dense computation of the Förstner iteration with nalgebra, and the estimates
 //!   are close to the true variance factors.
 //! * The redundancies of the groups add up to `rows − free parameters` (fixed keys excluded),
-//!   for the simplicial and the supernodal factorization.
+//!   on a small and a larger loopy chain (the latter solved with the supernodal factorization).
 //! * An SE(3) pose graph whose rotation and translation noise are 5 and 1/5 times the nominal
 //!   ones, the rotation and translation rows of every factor in two groups: the estimates
 //!   recover the true factors and the re-weighted covariance of the poses is consistent
@@ -390,7 +390,7 @@ fn pose_graph(n: usize, seed: u64, k_r: f64, k_t: f64) -> PoseGraph {
     let mut initial = Values::new();
     for k in 0..n {
         let z = truth[k].compose(&noise(&mut rng));
-        initial.insert(Key(k as u64), z.clone()).unwrap();
+        initial.insert(Key(k as u64), z).unwrap();
         groups.assign_rows(graph.len(), 0..3, rot);
         groups.assign_rows(graph.len(), 3..6, trans);
         graph.add(VariablePrior::new(Key(k as u64), Box::new(z), nominal.clone()).unwrap());
@@ -424,8 +424,8 @@ fn se3_rotation_and_translation_noise_are_recovered_and_the_covariance_is_consis
     let (k_r, k_t) = (5.0, 0.2);
     let truth_s2 = [k_r * k_r, k_t * k_t];
     let (n, runs) = (60, 24);
-    let mut estimates = vec![Vec::new(), Vec::new()];
-    let mut redundancies = vec![Vec::new(), Vec::new()];
+    let mut estimates = [Vec::new(), Vec::new()];
+    let mut redundancies = [Vec::new(), Vec::new()];
     let (mut nees_vce, mut nees_nominal) = (Vec::new(), Vec::new());
     let mut iterations = Vec::new();
     let mut run_means = Vec::new();
