@@ -84,10 +84,23 @@
 //! whitened with the current `σ_g`, so its threshold follows the estimated noise). For the
 //! estimate itself, the IRLS weight of each factor at the solution, `w_f = ρ'(‖r̃_f‖²)`, is
 //! taken as a fixed weight: the rows are whitened by `√w_f W / σ_g`, the kernel is dropped, and
-//! `q_g`, `h_i` are those of this weighted linear model (`q_g = Σ w_f e_i²`). A row with a small
-//! weight (an outlier under Cauchy or Tukey) then counts as almost fully redundant with almost
-//! no χ², which biases `σ²_g` low when a group has many outliers; weights are floored at
-//! `1e-12` to keep the weighted model positive definite.
+//! `q_g`, `h_i` are those of this weighted linear model (`q_g = Σ w_f e_i²`; weights are
+//! floored at `1e-12` to keep it positive definite). Down-weighting also shrinks the χ² of
+//! the inliers (with Huber at 1.5, by 13% for one-row factors), so the update divides by the
+//! *expected* weighted χ² instead of the plain redundancy, a Fisher-consistency correction
+//! in the spirit of Huber's "proposal 2" scale:
+//!
+//! ```text
+//! κ_f   = E[ρ'(s) s] / m_f,   s ~ χ²_{m_f}      (1 without a kernel)
+//! σ²_g ← q_g / Σ_{i∈g} κ_f(i) (1 − h_i)
+//! ```
+//!
+//! (`κ` by quadrature, once per kernel and residual dimension). At the fixed point the
+//! whitened χ² of a group is that expected value, not `red_g`. Outliers keep an influence
+//! that depends on the kernel: a redescending kernel (Tukey) gives them weight ~0 (they then
+//! count `κ (1 − h_i)` with no χ², a small bias low of the order of their fraction), Cauchy
+//! bounds their χ² by `a²`, Huber lets it grow like `a |e|`. The reported `redundancy` is the
+//! plain `Σ (1 − h_i)` of the weighted model.
 //!
 //! # Assumptions
 //!
@@ -101,6 +114,7 @@ use crate::error::EngineError;
 use crate::graph::FactorGraph;
 use crate::key::Key;
 use crate::optimizer::{Optimizer, SolverOptions, Summary};
+use crate::robust::RobustKernel;
 use crate::row_scaled::RowScaledFactor;
 use crate::selected_inverse::SelectedInverse;
 use crate::values::Values;
@@ -368,7 +382,8 @@ pub struct GroupEstimate {
     /// `q_g = Σ e_i²`: the χ² of the group whitened with its nominal noise (robust weights
     /// included), at the final solution.
     pub chi2_nominal: f64,
-    /// `q_g / σ²_g`: the χ² whitened with the estimated noise (≈ `redundancy` at convergence).
+    /// `q_g / σ²_g`: the χ² whitened with the estimated noise (= `redundancy` at convergence
+    /// without robust kernels; with kernels, its expected value, see the module documentation).
     pub chi2: f64,
     /// `false` if the redundancy is below `min_redundancy`: the data cannot tell this group's
     /// noise, `variance_factor` is not an estimate.
@@ -439,6 +454,9 @@ impl VarianceComponents {
 struct GroupStats {
     /// `Σ (1 − h_i)` over the group's rows.
     redundancy: Vec<f64>,
+    /// `Σ κ_f (1 − h_i)`: the expected weighted χ² per unit variance (= `redundancy` without
+    /// robust kernels).
+    expected: Vec<f64>,
     /// `Σ e_i²` with nominal whitening (robust weights included).
     chi2_nominal: Vec<f64>,
     total_rows: usize,
@@ -527,8 +545,8 @@ pub fn estimate_variance_components(
                 continue;
             }
             let denominator = match options.estimator {
-                VarianceEstimator::Redundancy => stats.redundancy[g],
-                VarianceEstimator::MaximumLikelihood => layout.rows[g] as f64,
+                VarianceEstimator::Redundancy => stats.expected[g],
+                VarianceEstimator::MaximumLikelihood => stats.expected[g] / stats.redundancy[g] * layout.rows[g] as f64,
             };
             let raw = stats.chi2_nominal[g] / denominator;
             let new = if raw.is_finite() { raw.clamp(lo, hi) } else { hi };
@@ -599,6 +617,8 @@ fn group_statistics(
 ) -> Result<GroupStats, EngineError> {
     // Robust weights at the solution, with the current factors.
     let mut weights = vec![1.0; graph.len()];
+    let mut kappa = vec![1.0; graph.len()];
+    let mut kappa_cache: Vec<(RobustKernel, usize, f64)> = Vec::new();
     let mut any_kernel = false;
     for (fi, f) in graph.factors().iter().enumerate() {
         let Some(kernel) = f.robust_kernel() else { continue };
@@ -609,6 +629,15 @@ fn group_statistics(
         f.noise_model().whiten(&mut r);
         let s: f64 = r.iter().zip(&layout.row_group[fi]).map(|(x, g)| x * x / g.map_or(1.0, |g| sigma2[g])).sum();
         weights[fi] = kernel.evaluate(s)[1];
+        let m = f.residual_dim();
+        kappa[fi] = match kappa_cache.iter().find(|(k, d, _)| k == kernel && *d == m) {
+            Some(c) => c.2,
+            None => {
+                let c = consistency_factor(kernel, m);
+                kappa_cache.push((*kernel, m, c));
+                c
+            }
+        };
     }
     let weighted = reweighted(graph, layout, sigma2, if any_kernel { Some(&weights) } else { None })?;
     let opt = Optimizer::new(&weighted, values, fixed, solver.clone())?;
@@ -669,6 +698,7 @@ fn group_statistics(
     let ng = sigma2.len();
     let mut stats = GroupStats {
         redundancy: vec![0.0; ng],
+        expected: vec![0.0; ng],
         chi2_nominal: vec![0.0; ng],
         total_rows: layout.row_group.iter().map(|r| r.len()).sum(),
         free_parameters: st.n,
@@ -691,11 +721,12 @@ fn group_statistics(
             let Some(g) = *g else { continue };
             let hi = js.row(i).dot(&jf.row(i));
             stats.redundancy[g] += 1.0 - hi;
+            stats.expected[g] += kappa[fi] * (1.0 - hi);
             // r is whitened by √w W / σ_g: the nominal χ² is σ_g² times its square.
             stats.chi2_nominal[g] += r[i] * r[i] * sigma2[g];
         }
     }
-    if stats.redundancy.iter().chain(&stats.chi2_nominal).any(|x| !x.is_finite()) {
+    if stats.redundancy.iter().chain(&stats.expected).chain(&stats.chi2_nominal).any(|x| !x.is_finite()) {
         return Err(EngineError::Linear("redundancy numbers are not finite".into()));
     }
     Ok(stats)
@@ -718,6 +749,37 @@ fn factor_variables<'v>(
             })
         })
         .collect()
+}
+
+/// `κ = E[ρ'(s) s] / m` for `s ~ χ²_m`: the expected weighted squared norm per row of an
+/// `m`-row factor whose whitened residual is standard normal (1 without a kernel). The χ²
+/// density's normalization cancels in the ratio of two integrals over `t = √s`, done by
+/// Simpson's rule on `[0, √m + 12]`.
+fn consistency_factor(kernel: &RobustKernel, m: usize) -> f64 {
+    const N: usize = 4000;
+    let top = (m as f64).sqrt() + 12.0;
+    let step = top / N as f64;
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in 0..=N {
+        let t = i as f64 * step;
+        let w = if i == 0 || i == N {
+            1.0
+        } else if i % 2 == 1 {
+            4.0
+        } else {
+            2.0
+        };
+        let density = t.powi(m as i32 - 1) * (-0.5 * t * t).exp();
+        let s = t * t;
+        num += w * density * kernel.evaluate(s)[1] * s;
+        den += w * density;
+    }
+    let k = num / (den * m as f64);
+    if k.is_finite() && k > 0.0 {
+        k
+    } else {
+        1.0
+    }
 }
 
 /// A factor at the solution: whitened residual, Jacobian of its free variables, and

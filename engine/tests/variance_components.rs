@@ -592,3 +592,59 @@ fn timing_of_a_large_pose_graph() {
         );
     }
 }
+
+/// Linear problem with `kernel` on every factor, and gross outliers (30 σ) on a fraction of
+/// instrument B's one-row factors: `(estimate without kernel, with kernel, outliers)`.
+fn with_outliers(fraction: f64, kernel: RobustKernel) -> (Vec<f64>, Vec<f64>, usize) {
+    let true_k = [0.5, 2.0];
+    let p = linear_problem(21, true_k);
+    let mut rng = StdRng::seed_from_u64(4);
+    let (mut plain, mut robust) = (FactorGraph::new(), FactorGraph::new());
+    let mut outliers = 0;
+    for (fi, f) in p.graph.factors().iter().enumerate() {
+        let mut lf = rigcal_engine::factor::factor_as::<LinearFactor>(f.as_ref()).unwrap().clone();
+        // The last 60 factors are the single-row B ones.
+        if fi >= 230 && rng.random::<f64>() < fraction {
+            let sigma = lf.noise.covariance()[(0, 0)].sqrt() * true_k[1];
+            lf.z[0] += 30.0 * sigma;
+            outliers += 1;
+        }
+        plain.add(lf.clone());
+        robust.add(Robust { inner: lf, kernel });
+    }
+    let a = estimate_variance_components(&Arc::new(plain), &p.initial, &[], &p.groups, &tight()).unwrap();
+    let b = estimate_variance_components(&Arc::new(robust), &p.initial, &[], &p.groups, &tight()).unwrap();
+    assert!(a.converged && b.converged);
+    println!(
+        "{kernel:?}, {outliers} outliers: σ² without kernel {:?}, with the kernel {:?} (true [0.25, 4.0]); {} iterations",
+        a.variance_factors(),
+        b.variance_factors(),
+        b.iterations
+    );
+    (a.variance_factors(), b.variance_factors(), outliers)
+}
+
+/// On clean data a kernel that down-weights inliers (Huber at 1.5 σ weighs ~13% of the χ²
+/// away) gives the same estimate as no kernel, thanks to the consistency factor.
+#[test]
+fn a_robust_kernel_on_clean_data_keeps_the_estimate_consistent() {
+    for kernel in [RobustKernel::Huber(1.5), RobustKernel::Cauchy(2.385), RobustKernel::Tukey(4.685)] {
+        let (plain, robust, _) = with_outliers(0.0, kernel);
+        for g in 0..2 {
+            assert!((robust[g] / plain[g] - 1.0).abs() < 0.08, "{kernel:?}, group {g}: {} vs {}", robust[g], plain[g]);
+        }
+    }
+}
+
+/// Gross outliers behind Tukey's kernel barely move the estimate, where without a kernel they
+/// inflate σ²_B many times.
+#[test]
+fn outliers_under_a_redescending_kernel_barely_move_the_estimate() {
+    let true_s2 = [0.25, 4.0];
+    let (plain, robust, outliers) = with_outliers(0.05, RobustKernel::Tukey(4.685));
+    assert!(outliers > 0);
+    assert!(plain[1] > 3.0 * true_s2[1], "the outliers must matter without the kernel: {}", plain[1]);
+    for g in 0..2 {
+        assert!((robust[g] / true_s2[g] - 1.0).abs() < 0.35, "group {g}: {}", robust[g]);
+    }
+}
