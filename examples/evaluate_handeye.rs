@@ -9,7 +9,7 @@ use rigcal::evaluation::real::ground_truth_case;
 use rigcal::evaluation::synthetic::{Scenario, VoFailure};
 use rigcal::evaluation::CalibrationError;
 use rigcal_engine::{SE3, SO3};
-use rigcal_sensors::Trajectory;
+use rigcal_io::Trajectory;
 use std::path::PathBuf;
 use std::time::Instant;
 

@@ -1,6 +1,6 @@
 //! LiDAR-inertial odometry benchmark on simulated recordings: simulates a handheld walk (garage
 //! with the Livox-Horizon-like model, 24,000 points per frame at 10 Hz, 200 Hz IMU; optionally the
-//! corridor and the 32-line spinning model), runs `rigcal_sensors::lio::LioOdometry` on one
+//! corridor and the 32-line spinning model), runs `rigcal_lio::LioOdometry` on one
 //! thread, and prints per recording: distance travelled, ATE RMSE after SE(3) alignment (m and %
 //! of distance), RPE over 1 s (translation m, rotation deg), mean points per frame and the
 //! processing speed as a multiple of real time (recording duration / odometry time; the
@@ -12,11 +12,16 @@
 //!
 //! `cargo run --release --example lio_benchmark [-- --duration 30] [--all] [--smoother N]`
 
+// The odometry options and known start of a simulated input, shared with the LIO tests.
+#[path = "../sensors/lio/tests/common/mod.rs"]
+mod common;
+
 use anyhow::{bail, Context, Result};
-use rigcal_sensors::lio::simulated_input::default_config;
-use rigcal_sensors::lio::{evaluate, simulate_lio_input, LioOdometry, SmootherOptions};
-use rigcal_sensors::simulation::lidar::{LidarConfig, SpinningConfig};
-use rigcal_sensors::simulation::scene::{CorridorConfig, SceneConfig};
+use rigcal_sim::lio_input::default_config;
+use rigcal_lio::{evaluate, LioOdometry, SmootherOptions};
+use rigcal_sim::lio_input::simulate_lio_input;
+use rigcal_sim::lidar::{LidarConfig, SpinningConfig};
+use rigcal_sim::scene::{CorridorConfig, SceneConfig};
 use std::time::Instant;
 
 fn main() -> Result<()> {
@@ -46,8 +51,8 @@ fn main() -> Result<()> {
         let input = simulate_lio_input(&default_config(scene, lidar, duration, 7))?;
         let sim_s = t.elapsed().as_secs_f64();
         for &mode in &modes {
-            let (state, cov, t0) = input.initial_state();
-            let mut options = input.options();
+            let (state, cov, t0) = common::initial_state(&input);
+            let mut options = common::options(&input);
             options.smoother = mode.map(|window| SmootherOptions { window, ..Default::default() });
             let label = match mode {
                 Some(w) => format!("{name} filter+smoother(N={w})"),

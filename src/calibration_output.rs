@@ -35,47 +35,9 @@
 
 use crate::config::OutputFormat;
 use nalgebra::{Matrix4, Matrix6, Rotation3, Vector3};
-use rigcal_engine::SE3;
+use rigcal_io::pose::QuaternionPose;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-
-/// A rigid transform in the three forms users ask for.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct TransformOutput {
-    /// Unit quaternion `[x, y, z, w]` with `w ≥ 0`.
-    pub q_xyzw: [f64; 4],
-    /// Translation in metres.
-    pub t_xyz_m: [f64; 3],
-    /// The 4x4 homogeneous matrix, row by row.
-    pub matrix: [[f64; 4]; 4],
-}
-
-impl TransformOutput {
-    /// The three forms of `pose`.
-    pub fn from_se3(pose: &SE3) -> Self {
-        let q = pose.rotation.quaternion();
-        let sign = if q.w < 0.0 { -1.0 } else { 1.0 };
-        let m: Matrix4<f64> = pose.matrix();
-        let mut matrix = [[0.0; 4]; 4];
-        for (r, row) in matrix.iter_mut().enumerate() {
-            for (c, v) in row.iter_mut().enumerate() {
-                *v = m[(r, c)];
-            }
-        }
-        Self {
-            q_xyzw: [sign * q.i, sign * q.j, sign * q.k, sign * q.w],
-            t_xyz_m: [pose.translation.x, pose.translation.y, pose.translation.z],
-            matrix,
-        }
-    }
-
-    /// Back to SE(3) (from the quaternion and translation).
-    pub fn to_se3(&self) -> Option<SE3> {
-        let [x, y, z, w] = self.q_xyzw;
-        let r = rigcal_engine::SO3::from_quaternion_coeffs(w, x, y, z)?;
-        Some(SE3::new(r, Vector3::from(self.t_xyz_m)))
-    }
-}
 
 /// The extrinsic's covariance and per-axis standard deviations.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -165,7 +127,7 @@ pub struct ExtrinsicOutput {
     /// Child frame (the target sensor, e.g. the camera).
     pub child_frame: String,
     /// `T_parent_child`.
-    pub transform: TransformOutput,
+    pub transform: QuaternionPose,
     /// `t_parent = t_child + offset`, seconds; `None` when not estimated.
     pub time_offset_s: Option<f64>,
     /// Its standard deviation, seconds.
@@ -204,7 +166,7 @@ pub struct TargetEstimationOutput {
     /// LiDAR range noise estimated from the residuals, metres.
     pub range_sigma_m: f64,
     /// The closed-form initial value from the planes.
-    pub initial_transform: TransformOutput,
+    pub initial_transform: QuaternionPose,
     /// Warnings (skipped views, weak normal spread).
     pub warnings: Vec<String>,
 }
@@ -233,7 +195,7 @@ pub struct EstimationOutput {
     /// VO steps inconsistent with the LiDAR trajectory at the solution.
     pub vo_outliers: usize,
     /// The closed-form initial value.
-    pub initial_transform: TransformOutput,
+    pub initial_transform: QuaternionPose,
     /// The SDP global-optimality certificate of the closed form (feature `certify`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub certificate: Option<CertificateOutput>,
@@ -267,7 +229,7 @@ pub struct CalibrationOutput {
     pub rigcal_version: String,
     /// The first extrinsic's transform.
     #[serde(rename = "T_lidar_camera")]
-    pub t_lidar_camera: TransformOutput,
+    pub t_lidar_camera: QuaternionPose,
     /// Its parent frame.
     pub parent_frame: String,
     /// Its child frame.

@@ -6,9 +6,9 @@
 //! once crashed a reader stays a regression test.
 
 use rigcal_factors::g2o::{self, NonPositiveDefinite};
-use rigcal_sensors::bag::{self, Bag};
-use rigcal_sensors::pointcloud;
-use rigcal_sensors::trajectory;
+use rigcal_io::bag::{self, Bag};
+use rigcal_io::pointcloud;
+use rigcal_io::trajectory;
 use std::path::Path;
 
 /// Longest input the text readers are given (longer inputs only slow the fuzzer down).

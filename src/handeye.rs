@@ -5,7 +5,7 @@ use super::InputError;
 use indicatif::{ProgressBar, ProgressStyle};
 use rigcal::calibrate::pipeline::{calibrate_trajectories, Mode, PipelineError, PipelineSettings, TimeOffsetMode};
 use rigcal::calibration_output::{write_files_atomically, CalibrationOutput};
-use rigcal_sensors::trajectory::{read_trajectory, TrajectoryFormat};
+use rigcal_io::trajectory::{read_trajectory, TrajectoryFormat};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 

@@ -6,10 +6,10 @@
 //! * Trajectory files (TUM, KITTI, EuRoC, CSV): format, pose count, time range, mean rate,
 //!   path length and total rotation.
 
-use rigcal_sensors::bag::{self, BagInfo};
-use rigcal_sensors::pointcloud;
-use rigcal_sensors::trajectory::{self, DuplicateStamps, ReadOptions, TrajectoryFormat};
-use rigcal_sensors::ReadError;
+use rigcal_io::bag::{self, BagInfo};
+use rigcal_io::pointcloud;
+use rigcal_io::trajectory::{self, DuplicateStamps, ReadOptions, TrajectoryFormat};
+use rigcal_io::ReadError;
 use serde::Serialize;
 use std::fmt;
 use std::path::Path;
@@ -107,7 +107,7 @@ pub fn inspect_path(path: &Path) -> Result<InspectReport, ReadError> {
             bounds,
         }));
     }
-    let text = rigcal_sensors::error::read_text(path)?;
+    let text = rigcal_io::error::read_text(path)?;
     let format = trajectory::detect(path, &text)?;
     let mut warnings = Vec::new();
     let t = match trajectory::read_trajectory(path, Some(format)) {

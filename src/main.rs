@@ -78,7 +78,7 @@ enum Command {
         camera: PathBuf,
         /// Format of both files (default: detected from the extension and content).
         #[arg(long)]
-        format: Option<rigcal_sensors::trajectory::TrajectoryFormat>,
+        format: Option<rigcal_io::trajectory::TrajectoryFormat>,
         /// The camera trajectory is metric (stereo, RGB-D, VIO): the scale is not estimated.
         #[arg(long)]
         camera_metric: bool,
@@ -182,8 +182,8 @@ enum Command {
 #[error(transparent)]
 struct InputError(Box<dyn std::error::Error + Send + Sync + 'static>);
 
-impl From<rigcal_sensors::ReadError> for InputError {
-    fn from(e: rigcal_sensors::ReadError) -> Self {
+impl From<rigcal_io::ReadError> for InputError {
+    fn from(e: rigcal_io::ReadError) -> Self {
         InputError(Box::new(e))
     }
 }

@@ -17,8 +17,9 @@ use rigcal::visualize::{
     EdgeOptions, ImageEdgeMap, OverlayOptions,
 };
 use rigcal_engine::lie::SE3;
-use rigcal_sensors::kitti_object::read_frame;
-use rigcal_sensors::pointcloud::{write_ply_with, PlyEncoding};
+use rigcal_io::kitti_object::read_frame;
+use rigcal_io::pointcloud::{write_ply_with, PlyEncoding};
+use rigcal_sim::rig::pose_se3;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -114,7 +115,7 @@ fn run_recording(config: &Path, args: &Args) -> anyhow::Result<()> {
                 .ok_or_else(|| invalid(format!("{}: the pair has no `truth` file", config.display())))?;
             let path = loaded.resolve(file);
             let t = rigcal::calibrate::truth_check::load_truth(&path).map_err(input_error)?;
-            let x = t.lidar_camera.to_se3("T_lidar_camera").map_err(|e| invalid(e.to_string()))?;
+            let x = pose_se3(&t.lidar_camera, "T_lidar_camera").map_err(|e| invalid(e.to_string()))?;
             (x, t.time_offset_s, format!("the truth ({})", path.display()))
         }
         "calibrated" => {

@@ -2,7 +2,7 @@
 //!
 //! The simulation config ([`SimulationConfig`]) is read with the same `file:line: key: message`
 //! errors as a calibration config; the rig is built and run by
-//! [`rigcal_sensors::simulation::recording`], and the folder receives, all-or-nothing
+//! [`rigcal_sim::recording`], and the folder receives, all-or-nothing
 //! ([`StagedFiles`]):
 //!
 //! | file | what |
@@ -17,11 +17,11 @@
 use crate::config::location::{format_path, line_of, parse_path, KeyLocator};
 use crate::config::ConfigError;
 use crate::output::StagedFiles;
-use rigcal_sensors::bag::mcap_write::{default_options, BagWriter};
-use rigcal_sensors::simulation::recording::{simulate_recording, Progress, SimulatedRecording};
-use rigcal_sensors::simulation::rig::{SimulationConfig, TopicTruth};
-use rigcal_sensors::simulation::SimulationError;
-use rigcal_sensors::trajectory::tum::write_tum;
+use rigcal_io::bag::mcap_write::{default_options, BagWriter};
+use rigcal_sim::recording::{simulate_recording, Progress, SimulatedRecording};
+use rigcal_sim::rig::{SimulationConfig, TopicTruth};
+use rigcal_sim::SimulationError;
+use rigcal_io::trajectory::tum::write_tum;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 

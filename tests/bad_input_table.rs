@@ -4,8 +4,8 @@
 //! no output file behind (neither under its final name nor as a staged temporary).
 
 use rigcal::evaluation::synthetic::Scenario;
-use rigcal_sensors::trajectory::write_tum;
-use rigcal_sensors::Trajectory;
+use rigcal_io::trajectory::write_tum;
+use rigcal_io::Trajectory;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

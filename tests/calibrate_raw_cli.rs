@@ -7,9 +7,9 @@
 
 use rigcal::simulate::{load_simulation_config, run_simulation};
 use rigcal_engine::{SE3, SO3};
-use rigcal_sensors::lio::evaluate;
-use rigcal_sensors::simulation::rig::ImageRecording;
-use rigcal_sensors::trajectory::tum::read_tum;
+use rigcal_lio::evaluate;
+use rigcal_sim::rig::{pose_se3, ImageRecording};
+use rigcal_io::trajectory::tum::read_tum;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -66,12 +66,12 @@ fn calibrate_from_raw_scans_imu_and_vo() {
     sim.duration_s = 20.0;
     sim.record.point_clouds_every = 1;
     sim.record.images = ImageRecording::None;
-    if let rigcal_sensors::simulation::lidar::LidarConfig::LivoxHorizon(l) = &mut sim.lidar {
+    if let rigcal_sim::lidar::LidarConfig::LivoxHorizon(l) = &mut sim.lidar {
         l.points_per_frame = 6000;
     }
     // The walk this test was measured on (the demo's look-around is faster and wider since: on
     // these 20 s in two-stage mode that gives 0.074° / 20 mm, so it is pinned here).
-    if let rigcal_sensors::simulation::motion::MotionConfig::Handheld(h) = &mut sim.motion {
+    if let rigcal_sim::motion::MotionConfig::Handheld(h) = &mut sim.motion {
         h.roll_amplitude_deg = 12.0;
         h.pitch_amplitude_deg = 10.0;
         h.yaw_amplitude_deg = 20.0;
@@ -103,7 +103,7 @@ fn calibrate_from_raw_scans_imu_and_vo() {
     let cal = read_json(&out.join("calibration.json"));
     let x = &cal["extrinsics"][0];
     let est = pose(&x["transform"]);
-    let truth = run.recording.truth.lidar_camera.to_se3("T_lidar_camera").unwrap();
+    let truth = pose_se3(&run.recording.truth.lidar_camera, "T_lidar_camera").unwrap();
     let err = est.between(&truth);
     let (rot_deg, trans_mm) = (err.rotation.log().norm().to_degrees(), err.translation.norm() * 1e3);
     // Measured (20 s, 6000 points per frame, xyzt on 2⁻⁸ m): 0.037°, 7.7 mm, −0.62 ms; LIO ATE 0.041 %.

@@ -5,8 +5,9 @@ use approx::assert_relative_eq;
 use nalgebra::{Matrix6, Rotation3, Vector3, Vector6};
 use rigcal::calibration_output::{
     write_outputs, CalibrationOutput, CovarianceOutput, ExtrinsicOutput, ObservabilityOutput, TimeOffsetObservability,
-    TransformOutput, WeakDirection,
+    WeakDirection,
 };
+use rigcal_io::pose::QuaternionPose;
 use rigcal::config::OutputFormat;
 use rigcal_engine::SE3;
 
@@ -19,7 +20,7 @@ fn output() -> CalibrationOutput {
     let first = ExtrinsicOutput {
         parent_frame: "lidar".into(),
         child_frame: "cam0".into(),
-        transform: TransformOutput::from_se3(&pose()),
+        transform: QuaternionPose::from_se3_with_matrix(&pose()),
         time_offset_s: Some(0.0123),
         time_offset_std_s: Some(0.0004),
         camera_scale: 2.5,
@@ -48,17 +49,17 @@ fn output() -> CalibrationOutput {
     };
     let mut second = first.clone();
     second.child_frame = "cam 1".into();
-    second.transform = TransformOutput::from_se3(&SE3::exp(&Vector6::new(-0.1, 0.2, 0.3, 1.0, 2.0, 3.0)));
+    second.transform = QuaternionPose::from_se3_with_matrix(&SE3::exp(&Vector6::new(-0.1, 0.2, 0.3, 1.0, 2.0, 3.0)));
     CalibrationOutput::new(vec![first, second]).unwrap()
 }
 
 #[test]
 fn transform_forms_agree() {
-    let t = TransformOutput::from_se3(&pose());
+    let t = QuaternionPose::from_se3_with_matrix(&pose());
     let m = pose().matrix();
     for r in 0..4 {
         for c in 0..4 {
-            assert_relative_eq!(t.matrix[r][c], m[(r, c)], epsilon = 1e-15);
+            assert_relative_eq!(t.matrix.unwrap()[r][c], m[(r, c)], epsilon = 1e-15);
         }
     }
     assert!(t.q_xyzw[3] >= 0.0);

@@ -5,8 +5,8 @@
 use rigcal::calibration_output::CalibrationOutput;
 use rigcal::evaluation::synthetic::Scenario;
 use rigcal::evaluation::CalibrationError;
-use rigcal_sensors::trajectory::write_tum;
-use rigcal_sensors::Trajectory;
+use rigcal_io::trajectory::write_tum;
+use rigcal_io::Trajectory;
 use std::path::Path;
 use std::process::Command;
 

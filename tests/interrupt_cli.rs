@@ -3,7 +3,7 @@
 //! temporary.
 
 use rigcal::simulate::{load_simulation_config, run_simulation};
-use rigcal_sensors::simulation::rig::ImageRecording;
+use rigcal_sim::rig::ImageRecording;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

@@ -10,8 +10,8 @@ use rigcal::visualize::{
 };
 use rigcal_engine::lie::{SE3, SO3};
 use rigcal_factors::camera_model::CameraModel;
-use rigcal_sensors::kitti_object::{read_frame, KittiFrame, KittiFramePaths};
-use rigcal_sensors::pointcloud::{read_ply, write_ply_with, PlyEncoding};
+use rigcal_io::kitti_object::{read_frame, KittiFrame, KittiFramePaths};
+use rigcal_io::pointcloud::{read_ply, write_ply_with, PlyEncoding};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

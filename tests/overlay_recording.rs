@@ -5,8 +5,8 @@
 //! bad input on `configs/demo.toml` exits 2 with nothing written.
 
 use rigcal::simulate::{load_simulation_config, run_simulation};
-use rigcal_sensors::simulation::lidar::LidarConfig;
-use rigcal_sensors::simulation::rig::PointFields;
+use rigcal_sim::lidar::LidarConfig;
+use rigcal_sim::rig::PointFields;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -92,7 +92,7 @@ fn the_truth_scores_better_than_perturbed_extrinsics() {
     let out = dir.path().join("truth");
     let png = image::open(out.join("overlay.png")).unwrap();
     assert_eq!((png.width(), png.height()), (640, 480));
-    let cloud = rigcal_sensors::pointcloud::read_ply(&out.join("colored_cloud.ply")).unwrap();
+    let cloud = rigcal_io::pointcloud::read_ply(&out.join("colored_cloud.ply")).unwrap();
     assert!(cloud.len() > 1000 && cloud.channel("green").is_some());
     assert_eq!(std::fs::read_dir(&out).unwrap().count(), 2, "no temporary file left");
 }

@@ -84,7 +84,7 @@ fn the_demo_report_is_complete_and_self_contained() {
     let [tx, ty, tz] = json.t_lidar_camera.t_xyz_m;
     assert!(html.contains(&format!("[{qx:.6}, {qy:.6}, {qz:.6}, {qw:.6}]")), "quaternion");
     assert!(html.contains(&format!("[{tx:.4}, {ty:.4}, {tz:.4}]")), "translation");
-    let m = json.t_lidar_camera.matrix;
+    let m = json.t_lidar_camera.matrix.expect("calibration.json has the matrix");
     assert!(html.contains(&format!("[{:>10.6}, {:>10.6}, {:>10.6}, {:>10.6}]", m[0][0], m[0][1], m[0][2], m[0][3])));
     assert!(html.contains("rpy (URDF, rad)"));
     let sr = json.covariance.std_rotation_deg.map(|s| 3.0 * s);
@@ -122,7 +122,7 @@ fn the_demo_report_is_complete_and_self_contained() {
     // The validation frame.
     let overlay = image::open(out.join("overlay.png")).unwrap();
     assert_eq!((overlay.width(), overlay.height()), (640, 480));
-    let cloud = rigcal_sensors::pointcloud::read_ply(&out.join("colored_cloud.ply")).unwrap();
+    let cloud = rigcal_io::pointcloud::read_ply(&out.join("colored_cloud.ply")).unwrap();
     assert!(cloud.len() > 1000 && cloud.channel("red").is_some(), "{} points", cloud.len());
 
     // `rigcal overlay --config` with this calibration runs and scores the perturbed and the

@@ -10,7 +10,7 @@ use rigcal::calibrate::sliding_window::{
 use rigcal::evaluation::synthetic::Scenario;
 use rigcal_engine::SE3;
 use rigcal_factors::vo_between::SpeedDependentNoise;
-use rigcal_sensors::Trajectory;
+use rigcal_io::Trajectory;
 
 /// Options matched to the simulator's noise (per-pose white VO noise 1 mrad / 3 mm, so a
 /// key-frame step has √2 of it; `(v + λ)/k = 1` at the walking speed of 1.2 m/s; LiDAR

@@ -2,12 +2,12 @@
 //! the truth, with covariance consistent with the error; degenerate board poses flagged by name.
 
 use rigcal::calibrate::target_based::{calibrate_target_based, TargetError, TargetSettings, TargetView};
-use rigcal_sensors::lio::simulated_input::default_config;
-use rigcal_sensors::simulation::board::{BoardConfig, BoardSession};
-use rigcal_sensors::simulation::camera::{CameraConfig, DistortionConfig, DistortionModel};
-use rigcal_sensors::simulation::lidar::LidarConfig;
-use rigcal_sensors::simulation::rig::{Rig, SimulationConfig};
-use rigcal_sensors::simulation::scene::SceneConfig;
+use rigcal_sim::lio_input::default_config;
+use rigcal_sim::board::{BoardConfig, BoardSession};
+use rigcal_sim::camera::{CameraConfig, DistortionConfig, DistortionModel};
+use rigcal_sim::lidar::LidarConfig;
+use rigcal_sim::rig::{Rig, SimulationConfig};
+use rigcal_sim::scene::SceneConfig;
 
 fn config(seed: u64, board: BoardConfig) -> SimulationConfig {
     let mut c = default_config(SceneConfig::default(), LidarConfig::default(), 10.0, seed);

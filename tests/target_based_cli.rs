@@ -7,7 +7,7 @@
 
 use rigcal::calibration_output::CalibrationOutput;
 use rigcal::evaluation::CalibrationError;
-use rigcal_sensors::simulation::rig::SimulationTruth;
+use rigcal_sim::rig::{pose_se3, SimulationTruth};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
@@ -71,7 +71,7 @@ fn both_methods_on_one_recording_agree_with_the_truth_and_are_compared_in_the_re
     for t in ["/board/image_raw", "/board/camera_info", "/board/lidar"] {
         assert!(truth.topics.iter().any(|x| x.name == t && x.count > 0), "{t} missing from {:?}", truth.topics);
     }
-    let x_true = truth.lidar_camera.to_se3("T_lidar_camera").unwrap();
+    let x_true = pose_se3(&truth.lidar_camera, "T_lidar_camera").unwrap();
 
     let (_dir, path, out) = config(|t| t);
     let o = calibrate(&path);

@@ -19,7 +19,7 @@
 //!    from behind and are not considered). Between the two candidates of a non-square board the
 //!    square colours decide: the square diagonally outside inner corner 0 is black and, for
 //!    `rows + cols` odd, the one outside the last corner is white (the simulator's
-//!    [`crate::simulation::board`] convention, as printed boards are made), so the candidate
+//!    `rigcal_sim::board` convention, as printed boards are made), so the candidate
 //!    with the larger `I(outside last) − I(outside first)` wins, `I` the bilinear image value
 //!    at `p₀ + (p₀ − p_diag)/2` (`p_diag` the next corner along the diagonal). For
 //!    `rows + cols` even the pattern is symmetric under 180° and the visual top-left is

@@ -6,9 +6,9 @@
 //! so pose `k` of the second sensor is `Key::symbol('B', k)`; its scale variable (if any) is
 //! `Key::symbol('s', n)` with `n` the sensor's index among sensors with a scale.
 
-use crate::imu::ImuSample;
+use rigcal_io::imu::ImuSample;
 use crate::sensor::SensorKind;
-use crate::trajectory::Trajectory;
+use rigcal_io::trajectory::Trajectory;
 use rigcal_engine::{FactorGraph, Key, Values, VectorVariable, SE3};
 use std::collections::BTreeMap;
 

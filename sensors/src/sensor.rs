@@ -20,10 +20,10 @@
 //! name the file); `contribute` adds its variables and factors. Nothing else changes: typetag
 //! registers the type name, and the config, the CLI and the report pick it up.
 
-use crate::error::ReadError;
-use crate::imu::ImuSample;
+use rigcal_io::error::ReadError;
+use rigcal_io::imu::ImuSample;
 use crate::problem::CalibrationProblem;
-use crate::trajectory::Trajectory;
+use rigcal_io::trajectory::Trajectory;
 use rigcal_factors::CalibrationInputError;
 use std::fmt;
 use std::path::Path;
@@ -105,7 +105,7 @@ pub enum SensorError {
         sensor: String,
         /// What went wrong (topic, message, reason).
         #[source]
-        source: Box<crate::lio::BagLioError>,
+        source: Box<rigcal_lio::BagLioError>,
     },
     /// The data cannot be used (too few poses, non-finite values, …).
     #[error("sensor `{sensor}`: {source}")]

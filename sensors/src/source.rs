@@ -14,9 +14,9 @@
 //! given; with `bag`, either `topic` or both `tf_parent` and `tf_child`. `start_s` / `end_s`
 //! (seconds, the recording's clock) cut the trajectory to a time range.
 
-use crate::bag::{Bag, TimeRange};
-use crate::error::ReadError;
-use crate::trajectory::{self, DuplicateStamps, ReadOptions, Trajectory, TrajectoryFormat};
+use rigcal_io::bag::{Bag, TimeRange};
+use rigcal_io::error::ReadError;
+use rigcal_io::trajectory::{self, DuplicateStamps, ReadOptions, Trajectory, TrajectoryFormat};
 use crate::SensorError;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

@@ -7,13 +7,13 @@ use rigcal_engine::SE3;
 use rigcal_sensors::board_segmentation::{segment_board, RoiBox, SegmentationSettings};
 use rigcal_sensors::checkerboard_detection::{detect_checkerboard, CheckerboardError};
 use rigcal_sensors::factors::lidar_board_plane::fit_plane;
-use rigcal_sensors::lio::simulated_input::default_config;
-use rigcal_sensors::simulation::board::{BoardConfig, BoardPlate, BoardScene};
-use rigcal_sensors::simulation::camera::{CameraConfig, DistortionConfig, DistortionModel};
-use rigcal_sensors::simulation::lidar::LidarConfig;
-use rigcal_sensors::simulation::rig::SimulationConfig;
-use rigcal_sensors::simulation::scene::SceneConfig;
-use rigcal_sensors::simulation::SimulationError;
+use rigcal_sim::lio_input::default_config;
+use rigcal_sim::board::{BoardConfig, BoardPlate, BoardScene};
+use rigcal_sim::camera::{CameraConfig, DistortionConfig, DistortionModel};
+use rigcal_sim::lidar::LidarConfig;
+use rigcal_sim::rig::SimulationConfig;
+use rigcal_sim::scene::SceneConfig;
+use rigcal_sim::SimulationError;
 
 /// A garage rig with a narrow-angle camera (fx 1000 px) and the paper's board.
 fn config(seed: u64) -> SimulationConfig {

@@ -21,7 +21,9 @@ use crate::visualize::recording::{perturb, read_validation_frame};
 use crate::visualize::report::{Report, ReportSection, ValidationSummary};
 use crate::visualize::target_report::{Comparison, TargetSection};
 use rigcal_engine::{RobustKernel, SolverKind, SE3};
-use rigcal_sensors::{CalibrationProblem, LoadProgress, Sensor, SensorData, SensorError, Trajectory};
+use rigcal_io::Trajectory;
+use rigcal_sensors::{CalibrationProblem, LoadProgress, Sensor, SensorData, SensorError};
+use rigcal_sim::rig::pose_se3;
 use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -209,7 +211,7 @@ pub fn run_config_with_loading(
                 Some(file) => {
                     let path = loaded.resolve(file);
                     let t = load_truth(&path).map_err(|e| pair_err(format!("truth: {e}")))?;
-                    let x = t.lidar_camera.to_se3("T_lidar_camera").map_err(|e| pair_err(format!("truth: {e}")))?;
+                    let x = pose_se3(&t.lidar_camera, "T_lidar_camera").map_err(|e| pair_err(format!("truth: {e}")))?;
                     Some((path, x))
                 }
                 None => None,
@@ -276,7 +278,7 @@ pub fn run_config_with_loading(
             settings.sliding_window = (sw.window_s.0, sw.step_s.0);
         }
         if let Some(initial) = &pair.initial {
-            let x = initial.to_se3().map_err(|m| pair_err(format!("initial: {m}")))?;
+            let x = initial.to_unit_se3().map_err(|m| pair_err(format!("initial: {m}")))?;
             settings.initial = Some(x);
             if let Some(noise) = &pair.prior {
                 let r = noise.rotation_deg.to_radians();
@@ -306,7 +308,7 @@ pub fn run_config_with_loading(
             Some(file) => {
                 let path = loaded.resolve(file);
                 let t = load_truth(&path).map_err(|e| pair_err(format!("truth: {e}")))?;
-                let x = t.lidar_camera.to_se3("T_lidar_camera").ok();
+                let x = pose_se3(&t.lidar_camera, "T_lidar_camera").ok();
                 (Some(compare_with_truth(&result, &t, &path).map_err(|e| pair_err(format!("truth: {e}")))?), x)
             }
             None => (None, None),
@@ -397,7 +399,7 @@ impl ConfigRun {
                 && loaded.config.sensor(&p.reference).is_some_and(runs_odometry)
             {
                 odometry_written.push(&p.reference);
-                let tum = rigcal_sensors::trajectory::write_tum(&p.reference_trajectory);
+                let tum = rigcal_io::trajectory::write_tum(&p.reference_trajectory);
                 files.push((format!("{}_lio.tum", p.reference), tum.into_bytes()));
             }
             let (figures, plot_errors) = pair_figures(p);

@@ -1,7 +1,7 @@
 //! Checks shared by the calibration entry points: an input trajectory must have at least 3
 //! poses, finite values and strictly increasing stamps; the error names the trajectory.
 
-use rigcal_sensors::Trajectory;
+use rigcal_io::Trajectory;
 
 /// Checks one input trajectory: at least 3 poses, finite, strictly increasing stamps.
 pub fn check_trajectory(name: &str, t: &Trajectory) -> Result<(), String> {

@@ -27,14 +27,15 @@ use super::time_offset_consistency::{check_time_offset_consistency, TimeOffsetCo
 use super::trajectory_fusion::{fuse, FusionInput, FusionSettings};
 use crate::calibration_output::{
     CertificateOutput as Certificate, CovarianceOutput, EstimationOutput, ExtrinsicOutput, ObservabilityOutput,
-    TimeOffsetObservability, TransformOutput, WeakDirection as WeakOutput,
+    TimeOffsetObservability, WeakDirection as WeakOutput,
 };
 use nalgebra::{Matrix6, Vector6};
 use rigcal_engine::SE3;
 use rigcal_factors::hand_eye_closed_form::{solve_hand_eye_ransac, RansacOptions};
 use rigcal_factors::vo_between::SpeedDependentNoise;
 use rigcal_factors::PoseSnippet;
-use rigcal_sensors::Trajectory;
+use rigcal_io::pose::QuaternionPose;
+use rigcal_io::Trajectory;
 use serde::{Deserialize, Serialize};
 
 /// How the time offset is obtained.
@@ -856,7 +857,7 @@ impl PipelineResult {
         ExtrinsicOutput {
             parent_frame: parent_frame.to_string(),
             child_frame: child_frame.to_string(),
-            transform: TransformOutput::from_se3(&self.extrinsic),
+            transform: QuaternionPose::from_se3_with_matrix(&self.extrinsic),
             time_offset_s: Some(self.time_offset),
             time_offset_std_s: self.time_offset_std,
             camera_scale: self.scales.first().copied().unwrap_or(1.0),
@@ -886,7 +887,7 @@ impl PipelineResult {
                 outliers: self.pairs - self.inliers.min(self.pairs),
                 vo_steps: self.vo_factors,
                 vo_outliers: self.vo_outliers,
-                initial_transform: TransformOutput::from_se3(&self.initial_extrinsic),
+                initial_transform: QuaternionPose::from_se3_with_matrix(&self.initial_extrinsic),
                 certificate: self.certificate.clone(),
                 warnings: self.warnings.clone(),
             }),

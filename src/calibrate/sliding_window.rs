@@ -59,7 +59,7 @@ use rigcal_factors::directional_prior_se3::DirectionalPriorSE3;
 use rigcal_factors::pose_interpolation::Interpolation;
 use rigcal_factors::vo_between::SpeedDependentNoise;
 use rigcal_factors::{LidarPriorReference, LidarTrajectoryPrior, PoseSnippet, VoBetweenFactor};
-use rigcal_sensors::Trajectory;
+use rigcal_io::Trajectory;
 
 /// Settings of [`sliding_window_calibration`].
 #[derive(Clone, Debug)]

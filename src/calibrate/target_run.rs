@@ -27,9 +27,7 @@
 //! offset is not estimated (`time_offset_s = null`).
 
 use super::target_based::{calibrate_target_based, TargetError, TargetResult, TargetSettings, TargetView};
-use crate::calibration_output::{
-    CovarianceOutput, ExtrinsicOutput, ObservabilityOutput, TargetEstimationOutput, TransformOutput,
-};
+use crate::calibration_output::{CovarianceOutput, ExtrinsicOutput, ObservabilityOutput, TargetEstimationOutput};
 use crate::config::board::BoardSettings;
 use crate::evaluation::CalibrationError;
 use crate::visualize::recording::{camera_model, decode_image};
@@ -38,7 +36,8 @@ use image::RgbImage;
 use nalgebra::Vector3;
 use rigcal_engine::SE3;
 use rigcal_factors::camera_model::CameraModel;
-use rigcal_sensors::bag::Bag;
+use rigcal_io::bag::Bag;
+use rigcal_io::pose::QuaternionPose;
 use rigcal_sensors::factors::board_pnp::BoardTarget;
 use std::path::{Path, PathBuf};
 
@@ -328,7 +327,7 @@ impl TargetPairResult {
         ExtrinsicOutput {
             parent_frame: self.reference.clone(),
             child_frame: self.target.clone(),
-            transform: TransformOutput::from_se3(&r.lidar_camera),
+            transform: QuaternionPose::from_se3_with_matrix(&r.lidar_camera),
             time_offset_s: None,
             time_offset_std_s: None,
             camera_scale: 1.0,
@@ -349,7 +348,7 @@ impl TargetPairResult {
                 normal_spread: r.normal_spread,
                 pixel_sigma: r.pixel_sigma,
                 range_sigma_m: r.range_sigma_m,
-                initial_transform: TransformOutput::from_se3(&r.initial),
+                initial_transform: QuaternionPose::from_se3_with_matrix(&r.initial),
                 warnings: self.warnings.clone(),
             }),
         }

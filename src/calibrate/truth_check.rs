@@ -10,7 +10,7 @@
 
 use super::pipeline::PipelineResult;
 use crate::evaluation::CalibrationError;
-use rigcal_sensors::simulation::rig::SimulationTruth;
+use rigcal_sim::rig::{pose_se3, SimulationTruth};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -30,7 +30,7 @@ pub fn load_truth(path: &Path) -> Result<SimulationTruth, TruthError> {
     let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
     let truth: SimulationTruth = serde_json::from_str(&text)
         .map_err(|e| err(format!("line {}: {e} (expected the truth.json of `rigcal simulate`)", e.line())))?;
-    truth.lidar_camera.to_se3("T_lidar_camera").map_err(|e| err(e.to_string()))?;
+    pose_se3(&truth.lidar_camera, "T_lidar_camera").map_err(|e| err(e.to_string()))?;
     Ok(truth)
 }
 
@@ -56,9 +56,7 @@ pub fn compare_with_truth(
     truth: &SimulationTruth,
     path: &Path,
 ) -> Result<TruthComparison, TruthError> {
-    let x_true = truth
-        .lidar_camera
-        .to_se3("T_lidar_camera")
+    let x_true = pose_se3(&truth.lidar_camera, "T_lidar_camera")
         .map_err(|e| TruthError { path: path.to_path_buf(), message: e.to_string() })?;
     let extrinsic = CalibrationError::between(&x_true, &result.extrinsic);
     let mut maps: Vec<(usize, f64)> = Vec::new();

@@ -60,7 +60,7 @@ pub mod board;
 pub mod location;
 
 use location::{format_path, line_of, parse_path, KeyLocator, Segment};
-use rigcal_engine::SE3;
+use rigcal_io::pose::QuaternionPose;
 use rigcal_sensors::plugins::noise::PoseNoise;
 use rigcal_sensors::{Sensor, SensorError, SensorKind};
 use serde::{Deserialize, Deserializer, Serialize};
@@ -302,29 +302,12 @@ pub struct SolveSettings {
     pub observability_threshold: Positive,
 }
 
-/// An initial extrinsic `T_reference_target`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PoseSetting {
-    /// Rotation as a unit quaternion `[x, y, z, w]`.
-    pub q_xyzw: [Finite; 4],
-    /// Translation in metres.
-    pub t_xyz_m: [Finite; 3],
-}
-
 /// Tolerance on `|‖q‖ − 1|` below which a quaternion is normalized silently.
-pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
+pub use rigcal_io::pose::QUATERNION_NORM_TOLERANCE;
 
-impl PoseSetting {
-    /// The pose, or why the quaternion is not a rotation.
-    pub fn to_se3(&self) -> Result<SE3, String> {
-        let [x, y, z, w] = self.q_xyzw.map(|v| v.0);
-        let n = (x * x + y * y + z * z + w * w).sqrt();
-        if (n - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
-            return Err(format!("q_xyzw must be a unit quaternion, its norm is {n}"));
-        }
-        let r = rigcal_engine::SO3::from_quaternion_coeffs(w, x, y, z).ok_or("q_xyzw is not a rotation")?;
-        Ok(SE3::new(r, nalgebra::Vector3::new(self.t_xyz_m[0].0, self.t_xyz_m[1].0, self.t_xyz_m[2].0)))
+impl From<Finite> for f64 {
+    fn from(v: Finite) -> f64 {
+        v.0
     }
 }
 
@@ -399,9 +382,10 @@ pub struct PairSettings {
     /// The checkerboard session of a `method = "target"` pair.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub board: Option<board::BoardSettings>,
-    /// Initial extrinsic; when absent the closed-form hand-eye solution is used.
+    /// Initial extrinsic `T_reference_target` (its numbers checked finite while parsing); when
+    /// absent the closed-form hand-eye solution is used.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub initial: Option<PoseSetting>,
+    pub initial: Option<QuaternionPose<Finite>>,
     /// Prior on the extrinsic around `initial` (needed to hold weakly observable directions at
     /// a value the user chose).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -660,7 +644,7 @@ fn check(config: &CalibrationConfig, invalid: &Complaint) -> Result<(), ConfigEr
             ));
         }
         if let Some(initial) = &pair.initial {
-            initial.to_se3().map_err(|m| invalid(&format!("{field}.initial.q_xyzw"), m))?;
+            initial.to_unit_se3().map_err(|e| invalid(&format!("{field}.initial.q_xyzw"), e.to_string()))?;
         }
         if let Some(prior) = &pair.prior {
             if pair.initial.is_none() {

@@ -9,8 +9,8 @@
 //! RGB-D and the left camera for KITTI, the frames of the estimates.
 
 use rigcal_engine::SE3;
-use rigcal_sensors::trajectory::{read_trajectory_with, DuplicateStamps, ReadOptions};
-use rigcal_sensors::{ReadError, Trajectory};
+use rigcal_io::trajectory::{read_trajectory_with, DuplicateStamps, ReadOptions};
+use rigcal_io::{ReadError, Trajectory};
 use std::path::Path;
 
 /// Reads a ground truth and an estimate and builds the (LiDAR, camera) pair for `extrinsic`,

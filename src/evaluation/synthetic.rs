@@ -19,7 +19,7 @@
 use nalgebra::{Vector3, Vector6};
 use rand::{rngs::StdRng, Rng, SeedableRng};
 use rigcal_engine::{SE3, SO3};
-use rigcal_sensors::Trajectory;
+use rigcal_io::Trajectory;
 
 /// A VO failure to inject (times on the camera clock, seconds from the start).
 #[derive(Clone, Copy, Debug, PartialEq)]

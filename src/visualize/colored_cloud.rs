@@ -19,7 +19,7 @@ use image::RgbImage;
 use nalgebra::Vector3;
 use rigcal_engine::lie::SE3;
 use rigcal_factors::camera_model::CameraModel;
-use rigcal_sensors::pointcloud::{Channel, PointCloud};
+use rigcal_io::pointcloud::{Channel, PointCloud};
 
 use super::projection::{project_points, z_buffer_visibility, ZBufferOptions};
 use super::VisualizeError;

@@ -21,11 +21,11 @@ use image::RgbImage;
 use nalgebra::Vector3;
 use rigcal_engine::SE3;
 use rigcal_factors::camera_model::{CameraModel, Distortion};
-use rigcal_sensors::bag::camera_info::CameraInfo;
-use rigcal_sensors::bag::image::ImageMessage;
-use rigcal_sensors::bag::Bag;
-use rigcal_sensors::pointcloud::PointCloud;
-use rigcal_sensors::Trajectory;
+use rigcal_io::bag::camera_info::CameraInfo;
+use rigcal_io::bag::image::ImageMessage;
+use rigcal_io::bag::Bag;
+use rigcal_io::pointcloud::PointCloud;
+use rigcal_io::Trajectory;
 use std::path::{Path, PathBuf};
 
 /// `T_lidar_camera · Exp([ω; v])` with `ω`, `v` along the camera axis `(1, 1, 1)/√3` of
@@ -42,7 +42,7 @@ pub fn perturb(t_lidar_camera: &SE3, deg: f64, m: f64) -> SE3 {
 pub enum RecordingError {
     /// Reading the bag failed.
     #[error("{0}")]
-    Read(#[from] rigcal_sensors::ReadError),
+    Read(#[from] rigcal_io::ReadError),
     /// A needed topic is missing.
     #[error("{path}: no {what} topic (topics: {topics})")]
     MissingTopic {
@@ -304,9 +304,9 @@ impl ValidationFrame {
             render_overlay(&self.image, &self.points, t_lidar_camera, &self.camera, &OverlayOptions::default())?;
         let cloud =
             colored_cloud(&self.image, &self.points, t_lidar_camera, &self.camera, &ColoredCloudOptions::default())?;
-        let ply = rigcal_sensors::pointcloud::write_ply_with(
+        let ply = rigcal_io::pointcloud::write_ply_with(
             &cloud,
-            rigcal_sensors::pointcloud::PlyEncoding::BinaryLittleEndian,
+            rigcal_io::pointcloud::PlyEncoding::BinaryLittleEndian,
         );
         Ok(FrameValidation {
             overlay_png: super::encode_png(&overlay.image)?,

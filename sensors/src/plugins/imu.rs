@@ -18,9 +18,9 @@
 //! accel_random_walk = 3.0e-3           # m / s³ / √Hz
 //! ```
 
-use crate::bag::Bag;
-use crate::bag::TimeRange;
-use crate::error::{Location, ReadError};
+use rigcal_io::bag::Bag;
+use rigcal_io::bag::TimeRange;
+use rigcal_io::error::{Location, ReadError};
 use crate::problem::CalibrationProblem;
 use crate::sensor::{check_positive, Sensor, SensorData, SensorError, SensorKind};
 use serde::{Deserialize, Serialize};

@@ -32,7 +32,7 @@ use crate::plugins::noise::PoseNoise;
 use crate::problem::CalibrationProblem;
 use crate::sensor::{LoadProgress, Sensor, SensorData, SensorError, SensorKind};
 use crate::source::TrajectorySource;
-use crate::trajectory::Trajectory;
+use rigcal_io::trajectory::Trajectory;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 

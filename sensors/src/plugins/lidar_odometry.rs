@@ -1,5 +1,5 @@
 //! The raw-data source of a LiDAR plugin: scans and IMU of a recording, turned into the LiDAR
-//! trajectory by rigcal's own LiDAR-inertial odometry ([`crate::lio::bag_run`]).
+//! trajectory by rigcal's own LiDAR-inertial odometry ([`rigcal_lio::bag_run`]).
 //!
 //! ```toml
 //! [[sensors]]
@@ -22,10 +22,10 @@
 //! warnings (moving start, degenerate directions, frames without an update) go into
 //! [`crate::SensorData::warnings`].
 
-use crate::bag::{Bag, TimeRange};
-use crate::lio::{run_lio_on_bag, BagLioRun, BagLioSettings, ImuNoise};
+use rigcal_io::bag::{Bag, TimeRange};
+use rigcal_io::pose::QuaternionPose;
+use rigcal_lio::{run_lio_on_bag, BagLioRun, BagLioSettings, ImuNoise};
 use crate::sensor::{check_positive, LoadProgress, SensorError};
-use crate::simulation::rig::PoseConfig;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -87,7 +87,7 @@ pub struct LidarOdometrySource {
     pub gravity_mps2: f64,
     /// `T_imu_lidar`; absent: from the bag's TF tree.
     #[serde(default, rename = "T_imu_lidar", skip_serializing_if = "Option::is_none")]
-    pub imu_lidar: Option<PoseConfig>,
+    pub imu_lidar: Option<QuaternionPose>,
     /// The per-point time field; absent: the first of the usual names.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub point_time_field: Option<String>,
@@ -103,6 +103,15 @@ pub struct LidarOdometrySource {
     /// Voxel edge of the scan downsampling for registration, m.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scan_voxel_m: Option<f64>,
+}
+
+/// `T_imu_lidar` checked; the message names the setting under `field` in the words of the
+/// simulator's config errors (the text these settings have always had).
+fn imu_lidar(pose: &QuaternionPose, field: &str) -> Result<SE3, String> {
+    pose.to_unit_se3().map_err(|e| {
+        let (field, expected, got) = e.setting(field);
+        format!("simulation setting `{field}`: expected {expected}, got {got}")
+    })
 }
 
 impl LidarOdometrySource {
@@ -129,8 +138,8 @@ impl LidarOdometrySource {
             }
         }
         if let Some(p) = &self.imu_lidar {
-            p.to_se3(&format!("{field}.T_imu_lidar"))
-                .map_err(|e| SensorError::Config { field: format!("{field}.T_imu_lidar"), message: e.to_string() })?;
+            imu_lidar(p, &format!("{field}.T_imu_lidar"))
+                .map_err(|message| SensorError::Config { field: format!("{field}.T_imu_lidar"), message })?;
         }
         for (key, v) in [("start_s", self.start_s), ("end_s", self.end_s)] {
             if v.is_some_and(|v| !v.is_finite()) {
@@ -163,9 +172,9 @@ impl LidarOdometrySource {
         let mut s = BagLioSettings::new(self.scans.clone(), self.imu.clone(), noise);
         s.imu_lidar =
             match &self.imu_lidar {
-                Some(p) => Some(p.to_se3("T_imu_lidar").map_err(|e| SensorError::Config {
+                Some(p) => Some(imu_lidar(p, "T_imu_lidar").map_err(|message| SensorError::Config {
                     field: "odometry.T_imu_lidar".into(),
-                    message: e.to_string(),
+                    message,
                 })?),
                 None => None,
             };

@@ -14,7 +14,7 @@ use crate::calibrate::pipeline::PipelineResult;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use rigcal_engine::SE3;
-use rigcal_sensors::Trajectory;
+use rigcal_io::Trajectory;
 
 /// The pose of `traj` at `t` (SE(3) interpolation), `None` outside it.
 pub fn pose_at(traj: &Trajectory, t: f64) -> Option<SE3> {
