@@ -17,10 +17,10 @@
 mod common;
 
 use anyhow::{bail, Context, Result};
-use rigcal_sim::lio_input::default_config;
 use rigcal_lio::{evaluate, LioOdometry, SmootherOptions};
-use rigcal_sim::lio_input::simulate_lio_input;
 use rigcal_sim::lidar::{LidarConfig, SpinningConfig};
+use rigcal_sim::lio_input::default_config;
+use rigcal_sim::lio_input::simulate_lio_input;
 use rigcal_sim::scene::{CorridorConfig, SceneConfig};
 use std::time::Instant;
 

@@ -7,15 +7,15 @@
 //! `cargo run --release --example write_fuzz_seeds` (from the repository root).
 
 use nalgebra::Vector3;
-use rigcal::sensors::bag::decode::SUPPORTED_TYPES;
-use rigcal::sensors::bag::mcap_write::default_options;
-use rigcal::sensors::bag::point_cloud2::{FLOAT32, FLOAT64, UINT8};
-use rigcal::sensors::bag::pose::{Pose, PoseStamped};
-use rigcal::sensors::bag::{
+use rigcal::io::bag::decode::SUPPORTED_TYPES;
+use rigcal::io::bag::mcap_write::default_options;
+use rigcal::io::bag::point_cloud2::{FLOAT32, FLOAT64, UINT8};
+use rigcal::io::bag::pose::{Pose, PoseStamped};
+use rigcal::io::bag::{
     Bag, BagWriter, CameraInfo, CdrMessage, CompressedImage, Header, Image, PointCloud2, PointField,
 };
-use rigcal::sensors::imu::ImuSample;
-use rigcal::sensors::pointcloud::{Channel, PointCloud};
+use rigcal::io::imu::ImuSample;
+use rigcal::io::pointcloud::{Channel, PointCloud};
 use rigcal_engine::{SE3, SO3};
 use std::path::Path;
 
@@ -41,7 +41,7 @@ fn main() -> anyhow::Result<()> {
 
     // Synthetic messages of the other types, both endiannesses.
     let t0 = 1_700_000_000.25;
-    let imu = rigcal::sensors::bag::imu::Imu::from_sample(
+    let imu = rigcal::io::bag::imu::Imu::from_sample(
         &ImuSample {
             stamp: t0,
             angular_velocity: Vector3::new(0.1, -0.2, 0.3),
@@ -98,7 +98,7 @@ fn main() -> anyhow::Result<()> {
             }
         }
     };
-    synthetic("imu", rigcal::sensors::bag::imu::Imu::TYPE_NAME, imu.to_cdr(false), imu.to_cdr(true));
+    synthetic("imu", rigcal::io::bag::imu::Imu::TYPE_NAME, imu.to_cdr(false), imu.to_cdr(true));
     synthetic("livox_cloud", PointCloud2::TYPE_NAME, cloud_msg.to_cdr(false), cloud_msg.to_cdr(true));
     synthetic("camera_info", CameraInfo::TYPE_NAME, info.to_cdr(false), info.to_cdr(true));
     synthetic("image", Image::TYPE_NAME, image.to_cdr(false), image.to_cdr(true));

@@ -34,7 +34,7 @@
 //! this run already renamed are removed again: no mixed set of old and new results is left.
 
 use crate::config::OutputFormat;
-use nalgebra::{Matrix4, Matrix6, Rotation3, Vector3};
+use nalgebra::{Matrix6, Rotation3};
 use rigcal_io::pose::QuaternionPose;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

@@ -18,10 +18,10 @@ use crate::config::location::{format_path, line_of, parse_path, KeyLocator};
 use crate::config::ConfigError;
 use crate::output::StagedFiles;
 use rigcal_io::bag::mcap_write::{default_options, BagWriter};
+use rigcal_io::trajectory::tum::write_tum;
 use rigcal_sim::recording::{simulate_recording, Progress, SimulatedRecording};
 use rigcal_sim::rig::{SimulationConfig, TopicTruth};
 use rigcal_sim::SimulationError;
-use rigcal_io::trajectory::tum::write_tum;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 

@@ -7,9 +7,9 @@
 
 use rigcal::simulate::{load_simulation_config, run_simulation};
 use rigcal_engine::{SE3, SO3};
+use rigcal_io::trajectory::tum::read_tum;
 use rigcal_lio::evaluate;
 use rigcal_sim::rig::{pose_se3, ImageRecording};
-use rigcal_io::trajectory::tum::read_tum;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

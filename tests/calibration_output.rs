@@ -7,9 +7,9 @@ use rigcal::calibration_output::{
     write_outputs, CalibrationOutput, CovarianceOutput, ExtrinsicOutput, ObservabilityOutput, TimeOffsetObservability,
     WeakDirection,
 };
-use rigcal_io::pose::QuaternionPose;
 use rigcal::config::OutputFormat;
 use rigcal_engine::SE3;
+use rigcal_io::pose::QuaternionPose;
 
 fn pose() -> SE3 {
     SE3::exp(&Vector6::new(0.3, -1.2, 2.0, 0.12, -0.05, 0.31))

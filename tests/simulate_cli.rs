@@ -6,9 +6,9 @@ use rigcal::calibrate::config_run::run_config;
 use rigcal::simulate::{load_simulation_config, run_simulation};
 use rigcal_io::bag::image::ImageMessage;
 use rigcal_io::bag::Bag;
+use rigcal_io::trajectory::tum::read_tum;
 use rigcal_sim::recording::topics;
 use rigcal_sim::rig::{ImageRecording, SimulationTruth};
-use rigcal_io::trajectory::tum::read_tum;
 use std::path::PathBuf;
 use std::process::Command;
 

@@ -2,10 +2,10 @@
 //! the truth, with covariance consistent with the error; degenerate board poses flagged by name.
 
 use rigcal::calibrate::target_based::{calibrate_target_based, TargetError, TargetSettings, TargetView};
-use rigcal_sim::lio_input::default_config;
 use rigcal_sim::board::{BoardConfig, BoardSession};
 use rigcal_sim::camera::{CameraConfig, DistortionConfig, DistortionModel};
 use rigcal_sim::lidar::LidarConfig;
+use rigcal_sim::lio_input::default_config;
 use rigcal_sim::rig::{Rig, SimulationConfig};
 use rigcal_sim::scene::SceneConfig;
 

@@ -6,10 +6,10 @@
 //! so pose `k` of the second sensor is `Key::symbol('B', k)`; its scale variable (if any) is
 //! `Key::symbol('s', n)` with `n` the sensor's index among sensors with a scale.
 
-use rigcal_io::imu::ImuSample;
 use crate::sensor::SensorKind;
-use rigcal_io::trajectory::Trajectory;
 use rigcal_engine::{FactorGraph, Key, Values, VectorVariable, SE3};
+use rigcal_io::imu::ImuSample;
+use rigcal_io::trajectory::Trajectory;
 use std::collections::BTreeMap;
 
 /// The pose variables one sensor added.

@@ -20,11 +20,11 @@
 //! name the file); `contribute` adds its variables and factors. Nothing else changes: typetag
 //! registers the type name, and the config, the CLI and the report pick it up.
 
+use crate::problem::CalibrationProblem;
+use rigcal_factors::CalibrationInputError;
 use rigcal_io::error::ReadError;
 use rigcal_io::imu::ImuSample;
-use crate::problem::CalibrationProblem;
 use rigcal_io::trajectory::Trajectory;
-use rigcal_factors::CalibrationInputError;
 use std::fmt;
 use std::path::Path;
 

@@ -14,10 +14,10 @@
 //! given; with `bag`, either `topic` or both `tf_parent` and `tf_child`. `start_s` / `end_s`
 //! (seconds, the recording's clock) cut the trajectory to a time range.
 
+use crate::SensorError;
 use rigcal_io::bag::{Bag, TimeRange};
 use rigcal_io::error::ReadError;
 use rigcal_io::trajectory::{self, DuplicateStamps, ReadOptions, Trajectory, TrajectoryFormat};
-use crate::SensorError;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 

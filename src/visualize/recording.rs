@@ -304,10 +304,7 @@ impl ValidationFrame {
             render_overlay(&self.image, &self.points, t_lidar_camera, &self.camera, &OverlayOptions::default())?;
         let cloud =
             colored_cloud(&self.image, &self.points, t_lidar_camera, &self.camera, &ColoredCloudOptions::default())?;
-        let ply = rigcal_io::pointcloud::write_ply_with(
-            &cloud,
-            rigcal_io::pointcloud::PlyEncoding::BinaryLittleEndian,
-        );
+        let ply = rigcal_io::pointcloud::write_ply_with(&cloud, rigcal_io::pointcloud::PlyEncoding::BinaryLittleEndian);
         Ok(FrameValidation {
             overlay_png: super::encode_png(&overlay.image)?,
             overlay_points: (overlay.projected, overlay.visible),

@@ -70,7 +70,8 @@ fn reading_files_needs_no_sqlite_chessboard_detector_or_simulator() {
 
     let engine = normal_closure("rigcal-engine", &[]);
     assert!(engine.contains("rigcal-engine"), "unexpected cargo tree output: {engine:?}");
-    let added: Vec<&str> = NOT_ADDED.iter().copied().filter(|name| deps.contains(*name) && !engine.contains(*name)).collect();
+    let added: Vec<&str> =
+        NOT_ADDED.iter().copied().filter(|name| deps.contains(*name) && !engine.contains(*name)).collect();
     assert!(added.is_empty(), "rigcal-io adds {added:?} to rigcal-engine's dependencies");
 }
 

@@ -28,13 +28,13 @@ use super::error::LioError;
 use super::imu_propagation::ImuNoise;
 use super::initialization::{initialize_from_imu, Initialization, InitializationOptions};
 use super::lio_odometry::{LioOdometry, LioOptions};
+use rigcal_engine::SE3;
 use rigcal_io::bag::decode::RosMessage;
 use rigcal_io::bag::{Bag, TimeRange};
 use rigcal_io::error::ReadError;
 use rigcal_io::pointcloud::{PointCloud, TIME_FIELD_NAMES};
 use rigcal_io::scan::LidarFrame;
 use rigcal_io::trajectory::Trajectory;
-use rigcal_engine::SE3;
 use std::collections::VecDeque;
 use std::path::PathBuf;
 
@@ -322,7 +322,7 @@ pub fn run_lio_on_bag(
             let tf = bag.read_tf(None).map_err(|e| extrinsic_err(e.to_string()))?;
             let stamp_ns = (first.stamp.unwrap_or(0.0) * 1e9).round() as i64;
             tf.lookup(&imu_frame, &lidar_frame, stamp_ns)
-                .map_err(extrinsic_err)?
+                .map_err(|e| extrinsic_err(e.to_string()))?
                 .ok_or_else(|| extrinsic_err("no transform at the first scan's stamp".into()))?
         }
     };
@@ -457,8 +457,8 @@ pub fn run_lio_on_bag(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rigcal_io::pointcloud::Channel;
     use nalgebra::Vector3;
+    use rigcal_io::pointcloud::Channel;
 
     fn cloud(times: Vec<f64>) -> PointCloud {
         let n = times.len();

@@ -34,10 +34,10 @@
 //! random walks (rad/s²/√Hz, m/s³/√Hz).
 
 use super::error::LioError;
-use rigcal_io::ImuSample;
 use nalgebra::{Matrix3, SMatrix, Vector3};
 use rigcal_engine::lie::hat;
 use rigcal_engine::{SE3, SO3};
+use rigcal_io::ImuSample;
 
 /// A 15×15 matrix (covariance of `[δθ; δp; δv; δb_a; δb_g]`).
 pub type Matrix15 = SMatrix<f64, 15, 15>;

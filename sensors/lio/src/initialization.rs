@@ -27,9 +27,9 @@
 
 use super::error::LioError;
 use super::imu_propagation::{block, LioState, Matrix15};
-use rigcal_io::ImuSample;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use rigcal_engine::SO3;
+use rigcal_io::ImuSample;
 
 /// Settings of [`initialize_from_imu`] (seconds, rad/s, m/s²).
 #[derive(Clone, Debug, PartialEq)]

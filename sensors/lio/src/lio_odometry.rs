@@ -59,11 +59,11 @@ use super::imu_propagation::{block, propagate, ImuNoise, LioState, Matrix15, Pos
 use super::local_map::{LocalMap, LocalMapOptions, Plane};
 use super::smoother::{RegistrationSettings, Smoother, SmootherOptions};
 use super::voxel_downsample::voxel_downsample;
-use rigcal_io::scan::LidarFrame;
-use rigcal_io::{ImuSample, Trajectory};
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
 use rigcal_engine::lie::hat;
 use rigcal_engine::{SE3, SO3};
+use rigcal_io::scan::LidarFrame;
+use rigcal_io::{ImuSample, Trajectory};
 use std::time::Instant;
 
 /// An update step moving points by more than this (m) triggers a new association.

@@ -70,7 +70,6 @@
 use super::error::LioError;
 use super::imu_propagation::{block, measurement_at, ImuNoise, LioState, Matrix15};
 use super::local_map::LocalMap;
-use rigcal_io::ImuSample;
 use nalgebra::{DMatrix, Matrix3, Matrix6, Vector3, Vector6};
 use rigcal_engine::marginalization::marginalize;
 use rigcal_engine::{
@@ -79,6 +78,7 @@ use rigcal_engine::{
 };
 use rigcal_factors::icp_point_to_plane::{IcpPointToPlaneFactor, PlaneCorrespondence};
 use rigcal_factors::{ImuBiasRandomWalk, ImuFactor, ImuParams, PreintegratedImu};
+use rigcal_io::ImuSample;
 
 /// An association moving the newest pose by more than this (m) is followed by another one.
 const REASSOCIATE_STEP_M: f64 = 0.02;

@@ -11,16 +11,14 @@ use rigcal_io::bag::imu::Imu;
 use rigcal_io::bag::mcap_write::{default_options, BagWriter};
 use rigcal_io::bag::point_cloud2::{PointCloud2, PointField};
 use rigcal_io::bag::{Bag, TimeRange};
-use rigcal_sim::lio_input::default_config;
-use rigcal_lio::{
-    evaluate, run_lio_on_bag, BagLioError, BagLioRun, BagLioSettings, ImuNoise, LioError, StartMotion,
-};
 use rigcal_io::pointcloud::PointCloud;
+use rigcal_io::ImuSample;
+use rigcal_lio::{evaluate, run_lio_on_bag, BagLioError, BagLioRun, BagLioSettings, ImuNoise, LioError, StartMotion};
 use rigcal_sim::lidar::{LidarConfig, LivoxHorizonConfig};
+use rigcal_sim::lio_input::default_config;
 use rigcal_sim::recording::{simulate_recording, topics};
 use rigcal_sim::rig::{ImageRecording, PointFields, SimulationConfig};
 use rigcal_sim::scene::{CorridorConfig, SceneConfig};
-use rigcal_io::ImuSample;
 use std::path::Path;
 
 const CLOCK: f64 = 1.7e9;

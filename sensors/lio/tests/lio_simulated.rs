@@ -7,13 +7,13 @@
 mod common;
 
 use nalgebra::Vector3;
-use rigcal_sim::lio_input::default_config;
-use rigcal_lio::{evaluate, LioError, LioOdometry};
-use rigcal_sim::lio_input::{simulate_lio_input, SimulatedLioInput};
 use rigcal_io::scan::LidarFrame;
-use rigcal_sim::lidar::LidarConfig;
-use rigcal_sim::scene::SceneConfig;
 use rigcal_io::ImuSample;
+use rigcal_lio::{evaluate, LioError, LioOdometry};
+use rigcal_sim::lidar::LidarConfig;
+use rigcal_sim::lio_input::default_config;
+use rigcal_sim::lio_input::{simulate_lio_input, SimulatedLioInput};
+use rigcal_sim::scene::SceneConfig;
 
 fn garage(duration_s: f64) -> SimulatedLioInput {
     simulate_lio_input(&default_config(SceneConfig::default(), LidarConfig::default(), duration_s, 7)).unwrap()

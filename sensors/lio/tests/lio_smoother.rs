@@ -17,11 +17,11 @@
 mod common;
 
 use rigcal_engine::{Optimizer, SolverOptions, SE3};
-use rigcal_sim::lio_input::default_config;
 use rigcal_lio::smoother::{pose_key, velocity_key};
 use rigcal_lio::{evaluate, LioError, LioOdometry, SmootherOptions};
-use rigcal_sim::lio_input::{simulate_lio_input, SimulatedLioInput};
 use rigcal_sim::lidar::LidarConfig;
+use rigcal_sim::lio_input::default_config;
+use rigcal_sim::lio_input::{simulate_lio_input, SimulatedLioInput};
 use rigcal_sim::scene::SceneConfig;
 
 fn garage(duration_s: f64) -> SimulatedLioInput {

@@ -52,7 +52,7 @@
 //! seed.
 
 use super::camera::{CameraRenderer, RenderedImage};
-use super::lidar::{LidarFrame, LidarModel};
+use super::lidar::LidarModel;
 use super::{RayCaster, SimulationError, SurfaceHit};
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
@@ -60,6 +60,7 @@ use rand_chacha::ChaCha8Rng;
 use rigcal_engine::{SE3, SO3};
 use rigcal_factors::board_pnp::BoardTarget;
 use rigcal_factors::camera_model::CameraModel;
+use rigcal_io::scan::LidarFrame;
 use serde::{Deserialize, Serialize};
 
 /// The `primitive` index of a [`SurfaceHit`] on the plate.

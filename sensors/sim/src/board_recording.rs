@@ -20,14 +20,15 @@
 //! `T_camera_board` / `T_lidar_board` (frames as `DESIGN.md`).
 
 use super::board::BoardSession;
-use super::lidar::LidarFrame;
-use super::rig::{ImageRecording, PointFields, PoseConfig, Rig, TopicTruth};
+use super::rig::{ImageRecording, PointFields, Rig, TopicTruth};
 use super::SimulationError;
 use rigcal_io::bag::header::Header;
 use rigcal_io::bag::image::CompressedImage;
 use rigcal_io::bag::mcap_write::BagWriter;
 use rigcal_io::bag::point_cloud2::{PointCloud2, PointField};
 use rigcal_io::pointcloud::{Channel, PointCloud};
+use rigcal_io::pose::QuaternionPose;
+use rigcal_io::scan::LidarFrame;
 use serde::{Deserialize, Serialize};
 use std::io::{Seek, Write};
 use std::path::Path;
@@ -43,10 +44,10 @@ pub struct BoardPoseTruth {
     pub image_stamp_s: f64,
     /// True `T_camera_board`.
     #[serde(rename = "T_camera_board")]
-    pub camera_board: PoseConfig,
+    pub camera_board: QuaternionPose,
     /// True `T_lidar_board`.
     #[serde(rename = "T_lidar_board")]
-    pub lidar_board: PoseConfig,
+    pub lidar_board: QuaternionPose,
 }
 
 /// The board session in `truth.json`.
@@ -96,7 +97,8 @@ pub fn write_board_session<W: Write + Seek>(
     let clock = cfg.record.clock_start_s;
     let offset = cfg.visual_odometry.time_offset_s;
     let board = &session.config;
-    let err = |e: rigcal_io::ReadError| SimulationError::Output { path: bag_path.to_path_buf(), message: e.to_string() };
+    let err =
+        |e: rigcal_io::ReadError| SimulationError::Output { path: bag_path.to_path_buf(), message: e.to_string() };
     let fields: Vec<(&str, u8)> = match cfg.record.point_fields {
         PointFields::Full => vec![("x", 7), ("y", 7), ("z", 7), ("intensity", 7), ("time", 7), ("ring", 4)],
         PointFields::Xyzt => vec![("x", 7), ("y", 7), ("z", 7), ("time", 7)],
@@ -208,8 +210,8 @@ fn board_truth(session: &BoardSession, clock: f64) -> BoardTruth {
                 start_s: clock + v.start_s,
                 end_s: clock + v.start_s + c.hold_s,
                 image_stamp_s: clock + v.image.stamp_s,
-                camera_board: PoseConfig::from_se3(&v.camera_board),
-                lidar_board: PoseConfig::from_se3(&v.lidar_board),
+                camera_board: QuaternionPose::from_se3(&v.camera_board),
+                lidar_board: QuaternionPose::from_se3(&v.lidar_board),
             })
             .collect(),
     }

@@ -100,7 +100,6 @@
 //! the auto-exposure mean is summed per row, then over rows in order.
 
 use super::{RayCaster, SimulationError, SurfaceHit};
-use rigcal_io::bag::{CameraInfo, Header, Image};
 use nalgebra::{Matrix3, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -108,6 +107,7 @@ use rand_distr::StandardNormal;
 use rayon::prelude::*;
 use rigcal_engine::SE3;
 use rigcal_factors::camera_model::{CameraModel, Distortion};
+use rigcal_io::bag::{CameraInfo, Header, Image};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 

@@ -12,16 +12,16 @@ use crate::camera::CameraConfig;
 use crate::imu::simulate_imu;
 use crate::imu::ImuConfig;
 use crate::lidar::LidarConfig;
-use rigcal_io::scan::LidarFrame;
 use crate::motion::MotionConfig;
 use crate::rig::{ExtrinsicsConfig, RecordConfig, Rig, SimulationConfig};
 use crate::scene::SceneConfig;
 use crate::visual_odometry::VoConfig;
 use crate::SimulationError;
-use rigcal_io::ImuSample;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rigcal_engine::SE3;
+use rigcal_io::scan::LidarFrame;
+use rigcal_io::ImuSample;
 
 /// A simulated LIO recording (see the module documentation).
 pub struct SimulatedLioInput {

@@ -22,9 +22,11 @@
 //! number of threads.
 
 use super::imu::{simulate_imu, ImuSimulation};
-use super::rig::{ImageRecording, PointFields, PoseConfig, Rig, ScaleSegment, SimulationTruth, TopicTruth};
+use super::rig::{ImageRecording, PointFields, Rig, ScaleSegment, SimulationTruth, TopicTruth};
 use super::visual_odometry::{simulate_vo, VoSimulation};
 use super::SimulationError;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use rigcal_io::bag::header::Header;
 use rigcal_io::bag::image::{CompressedImage, Image};
 use rigcal_io::bag::imu::Imu;
@@ -33,9 +35,8 @@ use rigcal_io::bag::point_cloud2::{PointCloud2, PointField};
 use rigcal_io::bag::pose::{Pose, PoseStamped};
 use rigcal_io::bag::tf::{TfMessage, Transform, TransformStamped};
 use rigcal_io::pointcloud::{Channel, PointCloud};
+use rigcal_io::pose::QuaternionPose;
 use rigcal_io::trajectory::Trajectory;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use std::io::{Seek, Write};
 use std::path::Path;
 
@@ -382,8 +383,8 @@ pub fn simulate_recording<W: Write + Seek>(
         generator: format!("rigcal simulate {}", env!("CARGO_PKG_VERSION")),
         description: cfg.description.clone(),
         seed,
-        lidar_camera: PoseConfig::from_se3(&rig.lidar_camera),
-        imu_lidar: PoseConfig::from_se3(&rig.imu_lidar),
+        lidar_camera: QuaternionPose::from_se3(&rig.lidar_camera),
+        imu_lidar: QuaternionPose::from_se3(&rig.imu_lidar),
         time_offset_s: offset,
         camera_metric: cfg.visual_odometry.metric,
         camera_scale: vo

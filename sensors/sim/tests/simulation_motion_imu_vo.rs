@@ -7,11 +7,11 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rigcal_engine::{SE3, SO3};
+use rigcal_io::ImuSample;
 use rigcal_sim::imu::{simulate_imu, ImuConfig};
 use rigcal_sim::motion::{GroundRobotConfig, HandheldConfig, Motion, MotionConfig};
 use rigcal_sim::visual_odometry::{simulate_vo, VoConfig, VoInterval, VoRelocalization};
 use rigcal_sim::SimulationError;
-use rigcal_io::ImuSample;
 
 /// An L-shaped garage loop (92 m, one concave corner).
 fn garage_path() -> Vec<Vector2<f64>> {

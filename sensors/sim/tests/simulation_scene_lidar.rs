@@ -6,9 +6,7 @@ use rand_chacha::ChaCha8Rng;
 use rigcal_engine::{SE3, SO3};
 use rigcal_io::scan::LidarFrame;
 use rigcal_sim::lidar::{LidarConfig, LidarModel, LivoxHorizonConfig, SpinningConfig};
-use rigcal_sim::scene::{
-    CorridorConfig, Face, GarageConfig, PillarShape, Primitive, Scene, SceneConfig, Surface,
-};
+use rigcal_sim::scene::{CorridorConfig, Face, GarageConfig, PillarShape, Primitive, Scene, SceneConfig, Surface};
 use rigcal_sim::{RayCaster, SimulationError};
 
 fn garage() -> Scene {

@@ -18,11 +18,11 @@
 //! accel_random_walk = 3.0e-3           # m / s³ / √Hz
 //! ```
 
+use crate::problem::CalibrationProblem;
+use crate::sensor::{check_positive, Sensor, SensorData, SensorError, SensorKind};
 use rigcal_io::bag::Bag;
 use rigcal_io::bag::TimeRange;
 use rigcal_io::error::{Location, ReadError};
-use crate::problem::CalibrationProblem;
-use crate::sensor::{check_positive, Sensor, SensorData, SensorError, SensorKind};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 

@@ -22,11 +22,12 @@
 //! warnings (moving start, degenerate directions, frames without an update) go into
 //! [`crate::SensorData::warnings`].
 
+use crate::sensor::{check_positive, LoadProgress, SensorError};
+use nalgebra::Vector3;
+use rigcal_engine::SE3;
 use rigcal_io::bag::{Bag, TimeRange};
 use rigcal_io::pose::QuaternionPose;
 use rigcal_lio::{run_lio_on_bag, BagLioRun, BagLioSettings, ImuNoise};
-use crate::sensor::{check_positive, LoadProgress, SensorError};
-use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -105,12 +106,16 @@ pub struct LidarOdometrySource {
     pub scan_voxel_m: Option<f64>,
 }
 
-/// `T_imu_lidar` checked; the message names the setting under `field` in the words of the
-/// simulator's config errors (the text these settings have always had).
-fn imu_lidar(pose: &QuaternionPose, field: &str) -> Result<SE3, String> {
+/// `T_imu_lidar` checked; the error is a [`SensorError::Config`] for `error_field` whose message
+/// names the setting under `setting` in the words of the simulator's config errors (the text
+/// these settings have always had).
+fn imu_lidar(pose: &QuaternionPose, setting: &str, error_field: String) -> Result<SE3, SensorError> {
     pose.to_unit_se3().map_err(|e| {
-        let (field, expected, got) = e.setting(field);
-        format!("simulation setting `{field}`: expected {expected}, got {got}")
+        let (setting, expected, got) = e.setting(setting);
+        SensorError::Config {
+            field: error_field,
+            message: format!("simulation setting `{setting}`: expected {expected}, got {got}"),
+        }
     })
 }
 
@@ -138,8 +143,7 @@ impl LidarOdometrySource {
             }
         }
         if let Some(p) = &self.imu_lidar {
-            imu_lidar(p, &format!("{field}.T_imu_lidar"))
-                .map_err(|message| SensorError::Config { field: format!("{field}.T_imu_lidar"), message })?;
+            imu_lidar(p, &format!("{field}.T_imu_lidar"), format!("{field}.T_imu_lidar"))?;
         }
         for (key, v) in [("start_s", self.start_s), ("end_s", self.end_s)] {
             if v.is_some_and(|v| !v.is_finite()) {
@@ -170,14 +174,10 @@ impl LidarOdometrySource {
             accel_bias_random_walk: self.accel_random_walk,
         };
         let mut s = BagLioSettings::new(self.scans.clone(), self.imu.clone(), noise);
-        s.imu_lidar =
-            match &self.imu_lidar {
-                Some(p) => Some(imu_lidar(p, "T_imu_lidar").map_err(|message| SensorError::Config {
-                    field: "odometry.T_imu_lidar".into(),
-                    message,
-                })?),
-                None => None,
-            };
+        s.imu_lidar = match &self.imu_lidar {
+            Some(p) => Some(imu_lidar(p, "T_imu_lidar", "odometry.T_imu_lidar".into())?),
+            None => None,
+        };
         s.point_time_field = self.point_time_field.clone();
         s.point_time_unit_s = self.point_time_unit.seconds();
         s.scan_voxel_size = self.scan_voxel_m;

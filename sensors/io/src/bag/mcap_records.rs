@@ -122,7 +122,12 @@ impl<'a> Body<'a> {
     /// Skips `len` declared bytes of the field `field`.
     fn declared(&mut self, len: u64, field: &'static str) -> Result<(), RecordError> {
         if len > self.remaining() as u64 {
-            return Err(RecordError::Overlong { record: self.record, field, declared: len, remaining: self.remaining() });
+            return Err(RecordError::Overlong {
+                record: self.record,
+                field,
+                declared: len,
+                remaining: self.remaining(),
+            });
         }
         self.pos += len as usize;
         Ok(())

@@ -70,7 +70,7 @@ pub use inspect::{inspect, BagInfo, TopicSummary};
 pub use mcap_write::BagWriter;
 pub use point_cloud2::{PointCloud2, PointField};
 pub use reads::Decoded;
-pub use tf_tree::{TfBuffer, TfError};
+pub use tf_tree::{DisconnectedFrames, TfBuffer, TfError};
 
 use crate::error::{Location, ReadError};
 use mcap_read::{Bytes, McapBag};

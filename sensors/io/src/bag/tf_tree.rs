@@ -98,26 +98,8 @@ pub enum TfError {
         known: Vec<String>,
     },
     /// Two frames in different trees.
-    #[error(
-        "frames {parent:?} and {child:?} are not connected: {parent:?} leads up to root {parent_root:?} ({}), \
-         {child:?} to root {child_root:?} ({}); missing a transform between the two trees (e.g. {parent_root:?} -> {child_root:?})",
-        .parent_ancestry.join(" -> "),
-        .child_ancestry.join(" -> ")
-    )]
-    NotConnected {
-        /// The parent frame asked for.
-        parent: String,
-        /// The child frame asked for.
-        child: String,
-        /// `parent` and its ancestors up to its root.
-        parent_ancestry: Vec<String>,
-        /// `child` and its ancestors up to its root.
-        child_ancestry: Vec<String>,
-        /// The root of `parent`'s tree.
-        parent_root: String,
-        /// The root of `child`'s tree.
-        child_root: String,
-    },
+    #[error("{0}")]
+    NotConnected(Box<DisconnectedFrames>),
     /// A chain without dynamic links where one was expected.
     #[error("no dynamic link")]
     NoDynamicLink,
@@ -134,6 +116,34 @@ pub enum TfError {
         /// Each dynamic link and its time span, `a -> b [t0, t1] s`.
         spans: Vec<String>,
     },
+}
+
+/// Two frames of a [`TfBuffer`] in different trees, and the way up from each to its root.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct DisconnectedFrames {
+    /// The parent frame asked for.
+    pub parent: String,
+    /// The child frame asked for.
+    pub child: String,
+    /// `parent` and its ancestors up to its root.
+    pub parent_ancestry: Vec<String>,
+    /// `child` and its ancestors up to its root.
+    pub child_ancestry: Vec<String>,
+}
+
+impl std::fmt::Display for DisconnectedFrames {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (parent, child) = (&self.parent, &self.child);
+        let ra = self.parent_ancestry.last().cloned().unwrap_or_default();
+        let rb = self.child_ancestry.last().cloned().unwrap_or_default();
+        write!(
+            f,
+            "frames {parent:?} and {child:?} are not connected: {parent:?} leads up to root {ra:?} ({}), \
+             {child:?} to root {rb:?} ({}); missing a transform between the two trees (e.g. {ra:?} -> {rb:?})",
+            self.parent_ancestry.join(" -> "),
+            self.child_ancestry.join(" -> ")
+        )
+    }
 }
 
 /// All transforms of a bag, by child frame.
@@ -228,15 +238,12 @@ impl TfBuffer {
         let up_a = self.ancestry(parent);
         let up_b = self.ancestry(child);
         let Some((ib, common)) = up_b.iter().enumerate().find(|(_, f)| up_a.contains(f)) else {
-            let (ra, rb) = (up_a.last().cloned().unwrap_or_default(), up_b.last().cloned().unwrap_or_default());
-            return Err(TfError::NotConnected {
+            return Err(TfError::NotConnected(Box::new(DisconnectedFrames {
                 parent: parent.to_string(),
                 child: child.to_string(),
                 parent_ancestry: up_a.clone(),
                 child_ancestry: up_b.clone(),
-                parent_root: ra,
-                child_root: rb,
-            });
+            })));
         };
         let ia = up_a.iter().position(|f| f == common).unwrap_or(0);
         let mut links = Vec::new();

@@ -3,7 +3,7 @@
 use super::geometry::Primitive;
 use super::layout::{push_arc, push_segment, Layout};
 use super::texture::Surface;
-use super::{check, SceneKind};
+use super::{check, SceneKind, BODY_HEIGHT_M};
 use crate::SimulationError;
 use nalgebra::{Vector2, Vector3};
 use rand::Rng;

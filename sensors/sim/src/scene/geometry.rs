@@ -22,7 +22,7 @@
 //! tests every primitive (the reference for tests).
 
 use super::texture::Surface;
-use super::T_MIN;
+use super::{BODY_HEIGHT_M, T_MIN};
 use nalgebra::{Vector2, Vector3};
 
 /// The geometry of a [`Primitive`] (world frame, metres, radians).

@@ -1,6 +1,7 @@
 //! The acceleration grid of a scene: a uniform 2-D grid over `(x, y)` listing the primitives
 //! each cell touches, and sets of axis-aligned floor / ceiling rectangles found by point.
 
+use super::CELL_M;
 use nalgebra::Vector2;
 
 /// A uniform 2-D grid over `(x, y)` whose cells list item indices (compressed rows).

@@ -39,11 +39,11 @@ use corridor::build_corridor;
 use garage::build_garage;
 use grid::{Grid, RectSet};
 use layout::Layout;
-use texture::mix64;
 use nalgebra::{Vector2, Vector3};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use texture::mix64;
 
 /// A primitive blocks walking (see [`Scene::clearance`]) if it reaches below this height (m).
 pub const BODY_HEIGHT_M: f64 = 2.0;
@@ -321,7 +321,6 @@ impl Scene {
         }
         best
     }
-
 }
 
 impl RayCaster for Scene {

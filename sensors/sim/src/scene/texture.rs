@@ -10,7 +10,7 @@
 //! richly textured, 0.1: low-texture painted walls, 0: uniform). Noise is evaluated in the face's
 //! plane (the two world axes most nearly orthogonal to the normal).
 
-use super::geometry::{Face, Primitive};
+use super::geometry::{Face, Primitive, Shape};
 use super::Scene;
 use nalgebra::Vector3;
 
