@@ -136,3 +136,38 @@ impl<T: Copy + Into<f64>> QuaternionPose<T> {
         self.to_se3().ok_or(PoseError::NotRotation { norm })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wire_forms_without_and_with_the_matrix() {
+        let p = QuaternionPose::from_se3(&SE3::identity());
+        let json = serde_json::to_string(&p).unwrap();
+        assert_eq!(json, r#"{"q_xyzw":[0.0,0.0,0.0,1.0],"t_xyz_m":[0.0,0.0,0.0]}"#);
+        assert_eq!(serde_json::from_str::<QuaternionPose>(&json).unwrap(), p);
+
+        let m = QuaternionPose::from_se3_with_matrix(&SE3::identity());
+        let json = serde_json::to_string(&m).unwrap();
+        assert!(json.starts_with(r#"{"q_xyzw":[0.0,0.0,0.0,1.0],"t_xyz_m":[0.0,0.0,0.0],"matrix":[[1.0,"#), "{json}");
+        assert_eq!(serde_json::from_str::<QuaternionPose>(&json).unwrap(), m);
+
+        let e = serde_json::from_str::<QuaternionPose>(r#"{"q_xyzw":[0,0,0,1],"t_xyz_m":[0,0,0],"t":1}"#);
+        assert!(e.unwrap_err().to_string().contains("unknown field `t`"));
+    }
+
+    #[test]
+    fn checked_pose_errors() {
+        let p = |q: [f64; 4], t: [f64; 3]| QuaternionPose { q_xyzw: q, t_xyz_m: t, matrix: None };
+        let e = p([0.0, 0.0, 0.0, 2.0], [0.0; 3]).to_unit_se3().unwrap_err();
+        assert_eq!(e.to_string(), "q_xyzw must be a unit quaternion, its norm is 2");
+        assert_eq!(e.setting("T"), ("T.q_xyzw".into(), "a unit quaternion [x, y, z, w]", "2".into()));
+        let e = p([0.0, 0.0, 0.0, 1.0], [f64::NAN, 0.0, 0.0]).to_unit_se3().unwrap_err();
+        assert_eq!(e.setting("T"), ("T.t_xyz_m".into(), "finite metres", "[NaN, 0.0, 0.0]".into()));
+        assert!(p([0.0, 0.0, 0.0, 1.0005], [1.0, 2.0, 3.0]).to_unit_se3().is_ok());
+        // The unchecked form normalizes any non-zero quaternion.
+        assert!(p([0.0, 0.0, 0.0, 2.0], [0.0; 3]).to_se3().is_some());
+        assert!(p([0.0; 4], [0.0; 3]).to_se3().is_none());
+    }
+}

@@ -81,3 +81,19 @@ fn the_db3_feature_brings_sqlite() {
     assert!(deps.contains("rusqlite"), "rusqlite missing with the db3 feature: {deps:?}");
     assert!(!deps.contains("rigcal-sim") && !deps.contains("rand_chacha"), "{deps:?}");
 }
+
+#[test]
+fn layers_point_downwards() {
+    // rigcal → rigcal-sensors → rigcal-lio → rigcal-io, and rigcal-sim → rigcal-io: the simulator
+    // is a dev-dependency of the odometry's and the plugins' tests only.
+    for (package, not_below) in [
+        ("rigcal-lio", &["rigcal-sim", "rigcal-sensors", "rusqlite", "calib-targets-chessboard"][..]),
+        ("rigcal-sim", &["rigcal-lio", "rigcal-sensors", "rusqlite", "calib-targets-chessboard"][..]),
+        ("rigcal-sensors", &["rigcal-sim"][..]),
+    ] {
+        let deps = normal_closure(package, &[]);
+        assert!(deps.contains(package) && deps.contains("rigcal-io"), "unexpected cargo tree output: {deps:?}");
+        let found: Vec<&str> = not_below.iter().copied().filter(|name| deps.contains(*name)).collect();
+        assert!(found.is_empty(), "{package}'s normal dependencies include {found:?}");
+    }
+}

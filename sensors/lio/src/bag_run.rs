@@ -223,14 +223,28 @@ pub enum BagLioError {
     },
 }
 
+/// Why a scan has no usable per-point times (the reason of a [`LioError::MalformedScan`]).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+enum ScanTimeError {
+    /// The PointCloud2 has no header stamp.
+    #[error("the cloud has no header stamp")]
+    NoStamp,
+    /// The time field is missing.
+    #[error("no field {0}")]
+    NoField(String),
+    /// The time field has only NaN / infinite values.
+    #[error("field {0} has no finite value")]
+    NoFiniteValue(String),
+}
+
 /// A scan converted to a [`LidarFrame`] (see the module documentation for the time rules).
-fn to_frame(cloud: &PointCloud, time_field: &str, unit_s: f64) -> Result<LidarFrame, String> {
-    let stamp = cloud.stamp.ok_or("the cloud has no header stamp")?;
-    let values = cloud.channel(time_field).ok_or_else(|| format!("no field {time_field}"))?;
+fn to_frame(cloud: &PointCloud, time_field: &str, unit_s: f64) -> Result<LidarFrame, ScanTimeError> {
+    let stamp = cloud.stamp.ok_or(ScanTimeError::NoStamp)?;
+    let values = cloud.channel(time_field).ok_or_else(|| ScanTimeError::NoField(time_field.to_string()))?;
     let mut times: Vec<f64> = values.iter().map(|v| v * unit_s).collect();
     let finite_min = times.iter().copied().filter(|t| t.is_finite()).fold(f64::INFINITY, f64::min);
     if !finite_min.is_finite() && !times.is_empty() {
-        return Err(format!("field {time_field} has no finite value"));
+        return Err(ScanTimeError::NoFiniteValue(time_field.to_string()));
     }
     if finite_min > ABSOLUTE_TIME_S {
         for t in &mut times {
@@ -347,7 +361,7 @@ pub fn run_lio_on_bag(
         path: path.clone(),
         topic: s.scans_topic.clone(),
         index: 0,
-        source: LioError::MalformedScan { stamp_s: first.stamp.unwrap_or(f64::NAN), reason: m },
+        source: LioError::MalformedScan { stamp_s: first.stamp.unwrap_or(f64::NAN), reason: m.to_string() },
     })?;
     let t0 = frame0.stamp_s;
     if imu_span.0 > t0 + options.max_imu_gap_s {
@@ -383,8 +397,9 @@ pub fn run_lio_on_bag(
             index,
             source,
         };
-        let frame = to_frame(&cloud, &time_field, s.point_time_unit_s)
-            .map_err(|m| odo_err(LioError::MalformedScan { stamp_s: cloud.stamp.unwrap_or(f64::NAN), reason: m }))?;
+        let frame = to_frame(&cloud, &time_field, s.point_time_unit_s).map_err(|m| {
+            odo_err(LioError::MalformedScan { stamp_s: cloud.stamp.unwrap_or(f64::NAN), reason: m.to_string() })
+        })?;
         let t_e = frame.stamp_s + period;
         if t_e > imu_span.1 + lio.options().max_imu_gap_s {
             return Err(coverage(format!(

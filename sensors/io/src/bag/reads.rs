@@ -12,7 +12,7 @@
 //! [`super::pose`]); IMU, point-cloud and image data stay in their sensor frame.
 
 use super::camera_info::CameraInfo;
-use super::cdr::{same_type, CdrMessage};
+use super::cdr::{same_type, CdrMessage, DecodeError};
 use super::decode::{decode, RosMessage};
 use super::header::Header;
 use super::image::{CompressedImage, Image, ImageMessage};
@@ -32,9 +32,29 @@ use nalgebra::Matrix6;
 pub const TRAJECTORY_TYPES: [&str; 3] =
     [PoseStamped::TYPE_NAME, PoseWithCovarianceStamped::TYPE_NAME, Odometry::TYPE_NAME];
 
-/// Converts one message to its header stamp (ns) and `T`; the error message is complete but
-/// for the location.
-type Convert<T> = fn(&TopicInfo, &[u8]) -> Result<(i64, T), String>;
+/// Why one message could not be converted; its text is complete but for the location.
+#[derive(Debug, thiserror::Error)]
+enum MessageError {
+    /// The CDR payload does not decode as the topic's type.
+    #[error("CDR {type_name}: {source}")]
+    Cdr {
+        /// The topic's message type.
+        type_name: String,
+        /// What the decoder found.
+        source: DecodeError,
+    },
+    /// The decoded message cannot be converted (a NaN, a bad field layout, …).
+    #[error("{type_name}: {source}")]
+    Content {
+        /// The topic's message type.
+        type_name: String,
+        /// What the conversion found.
+        source: DecodeError,
+    },
+}
+
+/// Converts one message to its header stamp (ns) and `T`.
+type Convert<T> = fn(&TopicInfo, &[u8]) -> Result<(i64, T), MessageError>;
 
 /// A streaming typed read: each item is one decoded and converted message.
 pub struct Decoded<'a, T> {
@@ -64,7 +84,7 @@ impl<T> Iterator for Decoded<'_, T> {
             match (self.convert)(m.topic, &m.data) {
                 Err(e) => {
                     self.done = true;
-                    return Some(Err(self.bag.message_error(&m.topic.name, m.index, e)));
+                    return Some(Err(self.bag.message_error(&m.topic.name, m.index, e.to_string())));
                 }
                 Ok((stamp, value)) => {
                     if let Some((a, b)) = self.header_range {
@@ -80,8 +100,13 @@ impl<T> Iterator for Decoded<'_, T> {
 }
 
 /// Decodes `data` as `T`, the error prefixed with `CDR <type>:`.
-fn cdr<T: CdrMessage>(topic: &TopicInfo, data: &[u8]) -> Result<T, String> {
-    T::from_cdr(data).map_err(|e| format!("CDR {}: {e}", topic.type_name))
+fn cdr<T: CdrMessage>(topic: &TopicInfo, data: &[u8]) -> Result<T, MessageError> {
+    T::from_cdr(data).map_err(|source| MessageError::Cdr { type_name: topic.type_name.clone(), source })
+}
+
+/// A conversion error of a message of `topic`, prefixed with `<type>:`.
+fn content(topic: &TopicInfo) -> impl FnOnce(DecodeError) -> MessageError + '_ {
+    move |source| MessageError::Content { type_name: topic.type_name.clone(), source }
 }
 
 /// The pose content of a trajectory message.
@@ -94,7 +119,7 @@ struct PoseSample {
     pose_field: &'static str,
 }
 
-fn pose_sample(topic: &TopicInfo, data: &[u8]) -> Result<PoseSample, String> {
+fn pose_sample(topic: &TopicInfo, data: &[u8]) -> Result<PoseSample, MessageError> {
     let t = topic.type_name.as_str();
     if same_type(t, PoseStamped::TYPE_NAME) {
         let m: PoseStamped = cdr(topic, data)?;
@@ -120,22 +145,22 @@ fn pose_sample(topic: &TopicInfo, data: &[u8]) -> Result<PoseSample, String> {
     }
 }
 
-fn imu_sample(topic: &TopicInfo, data: &[u8]) -> Result<(i64, ImuSample), String> {
+fn imu_sample(topic: &TopicInfo, data: &[u8]) -> Result<(i64, ImuSample), MessageError> {
     let m: Imu = cdr(topic, data)?;
-    Ok((m.header.stamp.nanos(), m.to_sample().map_err(|e| format!("{}: {e}", topic.type_name))?))
+    Ok((m.header.stamp.nanos(), m.to_sample().map_err(content(topic))?))
 }
 
-fn point_cloud(topic: &TopicInfo, data: &[u8]) -> Result<(i64, PointCloud), String> {
+fn point_cloud(topic: &TopicInfo, data: &[u8]) -> Result<(i64, PointCloud), MessageError> {
     let m: PointCloud2 = cdr(topic, data)?;
-    Ok((m.header.stamp.nanos(), m.to_point_cloud().map_err(|e| format!("{}: {e}", topic.type_name))?))
+    Ok((m.header.stamp.nanos(), m.to_point_cloud().map_err(content(topic))?))
 }
 
-fn camera_info(topic: &TopicInfo, data: &[u8]) -> Result<(i64, CameraInfo), String> {
+fn camera_info(topic: &TopicInfo, data: &[u8]) -> Result<(i64, CameraInfo), MessageError> {
     let m: CameraInfo = cdr(topic, data)?;
     Ok((m.header.stamp.nanos(), m))
 }
 
-fn image(topic: &TopicInfo, data: &[u8]) -> Result<(i64, ImageMessage), String> {
+fn image(topic: &TopicInfo, data: &[u8]) -> Result<(i64, ImageMessage), MessageError> {
     let m = if same_type(&topic.type_name, CompressedImage::TYPE_NAME) {
         ImageMessage::Compressed(cdr(topic, data)?)
     } else {
@@ -161,8 +186,9 @@ fn stamp_of(m: &RosMessage) -> Option<i64> {
     })
 }
 
-fn any_message(topic: &TopicInfo, data: &[u8]) -> Result<(i64, RosMessage), String> {
-    let m = decode(&topic.type_name, data).map_err(|e| format!("CDR {}: {e}", topic.type_name))?;
+fn any_message(topic: &TopicInfo, data: &[u8]) -> Result<(i64, RosMessage), MessageError> {
+    let m = decode(&topic.type_name, data)
+        .map_err(|source| MessageError::Cdr { type_name: topic.type_name.clone(), source })?;
     Ok((stamp_of(&m).unwrap_or(0), m))
 }
 
@@ -222,7 +248,7 @@ impl Bag {
         for m in self.messages(&[topic], log)? {
             let m = m?;
             let err = |msg: String| self.message_error(topic, m.index, msg);
-            let s = pose_sample(m.topic, &m.data).map_err(err)?;
+            let s = pose_sample(m.topic, &m.data).map_err(|e| err(e.to_string()))?;
             let ns = s.header.stamp.nanos();
             if let Some((p, pi)) = prev {
                 if ns <= p {
@@ -299,7 +325,7 @@ impl Bag {
             for m in self.messages(&[topic], r)? {
                 let m: BagMessage<'_> = m?;
                 let err = |msg: String| self.message_error(topic, m.index, msg);
-                let tf: TfMessage = cdr(m.topic, &m.data).map_err(err)?;
+                let tf: TfMessage = cdr(m.topic, &m.data).map_err(|e| err(e.to_string()))?;
                 for (k, ts) in tf.transforms.iter().enumerate() {
                     let x = ts
                         .transform
