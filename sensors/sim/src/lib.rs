@@ -6,8 +6,9 @@
 //! Depends on `rigcal-io` (the recording writer and message types, scans, IMU samples, the pose
 //! type of its config and truth files), `rigcal-factors` (camera model, board target),
 //! `rigcal-engine` (SE(3)) and the random generators (`rand`, `rand_chacha`, `rand_distr`). What
-//! it is not for: reading recordings (`rigcal-io`), odometry (`rigcal-lio`) and calibrating
-//! (`rigcal-sensors`, `rigcal`), none of which depends on it at normal build time.
+//! it is not for: reading recordings (`rigcal-io`), odometry (`rigcal-lio`) and the sensor
+//! plugins (`rigcal-sensors`), none of which depends on it at normal build time (the odometry's
+//! and the plugins' tests use it); `rigcal simulate` in the root crate runs it.
 //!
 //! Frames (as `../DESIGN.md`): the world is z-up with the ground at `z = 0`; the rig frame is the
 //! IMU frame (x forward, y left, z up); `T_imu_lidar` and `T_lidar_camera` are the extrinsics; the

@@ -1,7 +1,7 @@
 //! Tests of the camera renderer (`rigcal_sim::camera`) against simple scenes
 //! defined here: planes with procedural albedo and a textured box room.
 //!
-//! `cargo test --profile release-test -p rigcal-sensors --test simulation_camera -- --nocapture` prints the
+//! `cargo test --profile release-test -p rigcal-sim --test simulation_camera -- --nocapture` prints the
 //! measured figures (centroid errors, SNRs, render time). With `RIGCAL_CAMERA_PNG_DIR` set, the
 //! render-time test also writes sample PNGs there.
 
