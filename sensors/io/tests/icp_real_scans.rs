@@ -21,7 +21,7 @@ use rigcal_io::pointcloud::read_pcd;
 use std::path::PathBuf;
 
 fn scan(name: &str) -> Vec<Vector3<f64>> {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/pointclouds/pcl").join(name);
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/pointclouds/pcl").join(name);
     let cloud = read_pcd(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     cloud.finite_points().copied().collect()
 }

@@ -15,7 +15,7 @@ use rigcal_io::pointcloud::{
 use rigcal_io::{PointCloud, ReadError};
 
 fn pcl(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/pointclouds/pcl").join(name)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/pointclouds/pcl").join(name)
 }
 
 fn bytes(name: &str) -> Vec<u8> {

@@ -18,7 +18,7 @@ use rigcal_io::{ReadError, Trajectory};
 
 /// The shared data folder: `<repo>/../shared/data` (same layout on CI).
 fn data(rel: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data").join(rel)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data").join(rel)
 }
 
 fn keep_first() -> ReadOptions {
