@@ -79,7 +79,7 @@ fn reading_files_needs_no_sqlite_chessboard_detector_or_simulator() {
 fn the_db3_feature_brings_sqlite() {
     let deps = normal_closure("rigcal-io", &["db3"]);
     assert!(deps.contains("rusqlite"), "rusqlite missing with the db3 feature: {deps:?}");
-    assert!(!deps.contains("rigcal-sim") && !deps.contains("rand_chacha"), "{deps:?}");
+    assert!(!deps.contains("rigcal-sim") && !deps.contains("calib-targets-chessboard"), "{deps:?}");
 }
 
 #[test]
