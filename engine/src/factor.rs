@@ -8,7 +8,8 @@
 //! robust kernel and assembles the normal equations; a factor does nothing else.
 //!
 //! New factors are one file each (in `rigcal-factors`), registered for serialization by
-//! `#[typetag::serde]` on their `impl Factor`. A factor without analytic Jacobians may call
+//! `#[typetag::serde]` on their `impl Factor`; most hold a [`crate::FactorCore`] and take
+//! `keys`, `noise_model` and `robust_kernel` from it with [`crate::impl_factor_core!`]. A factor without analytic Jacobians may call
 //! [`crate::numeric::central_difference_jacobian`] from `evaluate`; the built-in factors are
 //! analytic and their tests compare them with it ([`crate::numeric::check_jacobians`]).
 

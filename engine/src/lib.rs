@@ -6,7 +6,8 @@
 //! manifolds (SO(3), SE(3), Sim(3), SE(2), R^n), where every `r_i` is a [`Factor`] touching a few
 //! variables, `W_i` its noise model's square-root information and `ρ_i` an optional robust kernel.
 //! It provides the Lie groups, the [`Variable`] / [`Values`] containers, the object-safe,
-//! serializable [`Factor`] trait, noise models, robust kernels, the block-sparse normal equations
+//! serializable [`Factor`] trait and the [`FactorCore`] (keys, noise model, robust kernel) its
+//! implementations share, noise models, robust kernels, the block-sparse normal equations
 //! with a sparse Cholesky (faer) whose symbolic analysis is done once per problem, the
 //! Levenberg-Marquardt, Gauss-Newton and Powell-dogleg minimizers, and marginal covariances.
 //!
@@ -20,6 +21,7 @@
 pub mod covariance;
 pub mod error;
 pub mod factor;
+pub mod factor_core;
 pub mod graph;
 pub mod key;
 pub mod lie;
@@ -36,6 +38,7 @@ pub mod variable;
 pub use covariance::MarginalCovariance;
 pub use error::EngineError;
 pub use factor::{Factor, FactorError};
+pub use factor_core::FactorCore;
 pub use graph::FactorGraph;
 pub use key::Key;
 pub use lie::{Sim3, SE2, SE3, SO3};
