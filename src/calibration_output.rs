@@ -242,7 +242,7 @@ pub struct EstimationOutput {
 }
 
 /// The globally optimal closed form by SDP relaxation and its duality-gap certificate
-/// (`rigcal_factors::hand_eye_certify`), computed on the RANSAC inliers.
+/// (`rigcal_solvers::hand_eye_certify`), computed on the RANSAC inliers.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CertificateOutput {
     /// Whether the relaxation is tight (relative gap and rank-1 test passed): the closed form's

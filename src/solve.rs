@@ -7,8 +7,8 @@
 
 use rigcal_engine::{EngineError, FactorGraph, Key, Optimizer, SolverOptions, Summary, Values};
 use rigcal_factors::bal::{self, BalError, BalProblem};
-use rigcal_factors::chordal_initialization::chordal_initialization_interruptible;
 use rigcal_factors::g2o::{self, G2oError, NonPositiveDefinite};
+use rigcal_solvers::chordal_initialization::chordal_initialization_interruptible;
 use serde::Serialize;
 use std::path::Path;
 use thiserror::Error;

@@ -8,8 +8,8 @@ use rigcal::calibrate::association::{associate, motion_pairs, AssociationSetting
 use rigcal::calibrate::refine::{refine, PairStamps, RefineInput, RefineSettings, Refined};
 use rigcal::calibrate::time_offset::{estimate_time_offset, TimeOffsetSearch};
 use rigcal::evaluation::synthetic::Scenario;
-use rigcal_factors::hand_eye_closed_form::{solve_hand_eye_ransac, RansacOptions};
 use rigcal_factors::PoseSnippet;
+use rigcal_solvers::hand_eye_closed_form::{solve_hand_eye_ransac, RansacOptions};
 
 /// A 90 s recording of `Scenario::handheld(seed)` with `δ`, scale and the noise scaled by
 /// `noise` (0: noise-free; 1: 0.5 mrad / 2 mm LiDAR, 1 mrad / 3 mm camera).

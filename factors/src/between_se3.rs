@@ -17,45 +17,31 @@
 
 use nalgebra::{DMatrixViewMut, Matrix6};
 use rigcal_engine::factor::variable_as;
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, RobustKernel, Variable, SE3};
+use rigcal_engine::{Factor, FactorCore, FactorError, Key, NoiseModel, Variable, SE3};
 use serde::{Deserialize, Serialize};
 
 /// `Log(Z⁻¹ T_i⁻¹ T_j)`; see the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct BetweenSE3 {
-    keys: [Key; 2],
+    #[serde(flatten)]
+    core: FactorCore<[Key; 2]>,
     /// The measured relative pose `Z = T_i⁻¹ T_j`.
     pub measured: SE3,
-    noise: NoiseModel,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    robust: Option<RobustKernel>,
 }
 
 impl BetweenSE3 {
     /// A between factor from `i` to `j`.
     pub fn new(i: Key, j: Key, measured: SE3, noise: NoiseModel) -> Self {
-        Self { keys: [i, j], measured, noise, robust: None }
+        Self { core: FactorCore::new([i, j], noise), measured }
     }
-    /// The same factor with a robust kernel.
-    pub fn with_robust(mut self, kernel: RobustKernel) -> Self {
-        self.robust = Some(kernel);
-        self
-    }
+    rigcal_engine::impl_with_robust!();
 }
 
 #[typetag::serde]
 impl Factor for BetweenSE3 {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         6
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn robust_kernel(&self) -> Option<&RobustKernel> {
-        self.robust.as_ref()
     }
     fn evaluate(
         &self,

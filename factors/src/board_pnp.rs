@@ -43,7 +43,7 @@ use crate::reprojection::{camera_from, undefined};
 use nalgebra::{DMatrix, DMatrixViewMut, Matrix2, Matrix3, Matrix3x6, Matrix6, Vector2, Vector3};
 use rigcal_engine::lie::so3::hat;
 use rigcal_engine::{
-    Factor, FactorError, FactorGraph, Key, NoiseModel, Optimizer, RobustKernel, SolverOptions, Termination, Values,
+    Factor, FactorCore, FactorError, FactorGraph, Key, NoiseModel, Optimizer, SolverOptions, Termination, Values,
     Variable, SE3, SO3,
 };
 use serde::{Deserialize, Serialize};
@@ -226,16 +226,14 @@ fn collinear(pts: &[Vector2<f64>]) -> Option<&'static str> {
 /// Reprojection of every board point in one image; see the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct BoardPnpFactor {
-    keys: Vec<Key>,
+    #[serde(flatten)]
+    core: FactorCore,
     points: Vec<Vector3<f64>>,
     measured: Vec<Vector2<f64>>,
     /// The camera model (its intrinsics are used unless an intrinsics variable is attached).
     pub camera: CameraModel,
     #[serde(default)]
     has_intrinsics: bool,
-    noise: NoiseModel,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    robust: Option<RobustKernel>,
 }
 
 impl BoardPnpFactor {
@@ -278,13 +276,11 @@ impl BoardPnpFactor {
         let noise = NoiseModel::isotropic(2 * corners.len(), pixel_sigma)
             .map_err(|e| BoardError::BadMeasurement(format!("pixel sigma: {e}")))?;
         Ok(Self {
-            keys: vec![camera_board],
+            core: FactorCore::new(vec![camera_board], noise),
             points: points.to_vec(),
             measured: corners.to_vec(),
             camera,
             has_intrinsics: false,
-            noise,
-            robust: None,
         })
     }
 
@@ -292,16 +288,14 @@ impl BoardPnpFactor {
     /// camera model) becomes the second key.
     pub fn with_intrinsics(mut self, key: Key) -> Self {
         if !self.has_intrinsics {
-            self.keys.push(key);
+            self.core.keys.push(key);
             self.has_intrinsics = true;
         }
         self
     }
 
-    /// The same factor with a robust kernel (on the whole image's squared error).
-    pub fn with_robust(mut self, kernel: RobustKernel) -> Self {
-        self.robust = Some(kernel);
-        self
+    rigcal_engine::impl_with_robust! {
+        /// The same factor with a robust kernel (on the whole image's squared error).
     }
 
     /// The board points `P_k` (board frame, metres).
@@ -317,17 +311,9 @@ impl BoardPnpFactor {
 
 #[typetag::serde]
 impl Factor for BoardPnpFactor {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         2 * self.points.len()
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn robust_kernel(&self) -> Option<&RobustKernel> {
-        self.robust.as_ref()
     }
     fn evaluate(
         &self,
@@ -544,6 +530,7 @@ mod tests {
     use nalgebra::Vector6;
     use rand::{rngs::StdRng, Rng, SeedableRng};
     use rigcal_engine::numeric::check_jacobians;
+    use rigcal_engine::RobustKernel;
     use rigcal_engine::VectorVariable;
 
     /// A pose of a 9x6 / 0.05 m board in front of the camera, centred roughly on the axis.

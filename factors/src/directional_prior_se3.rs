@@ -19,18 +19,18 @@
 
 use nalgebra::{DMatrix, DMatrixViewMut, Vector6};
 use rigcal_engine::factor::variable_as;
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, Variable, SE3};
+use rigcal_engine::{Factor, FactorCore, FactorError, Key, NoiseModel, Variable, SE3};
 use serde::{Deserialize, Serialize};
 
 /// `Uᵀ Log(Z⁻¹ T)`; see the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct DirectionalPriorSE3 {
-    keys: [Key; 1],
+    #[serde(flatten)]
+    core: FactorCore<[Key; 1]>,
     /// The prior mean `Z`.
     pub measured: SE3,
     /// The held directions (columns of `U`, unit, orthogonal).
     pub directions: Vec<[f64; 6]>,
-    noise: NoiseModel,
 }
 
 impl DirectionalPriorSE3 {
@@ -53,7 +53,11 @@ impl DirectionalPriorSE3 {
             basis.push(v / n);
         }
         let noise = NoiseModel::isotropic(basis.len(), sigma).map_err(|e| e.to_string())?;
-        Ok(Self { keys: [key], measured, directions: basis.iter().map(|b| (*b).into()).collect(), noise })
+        Ok(Self {
+            core: FactorCore::new([key], noise),
+            measured,
+            directions: basis.iter().map(|b| (*b).into()).collect(),
+        })
     }
 
     fn u(&self) -> DMatrix<f64> {
@@ -63,14 +67,9 @@ impl DirectionalPriorSE3 {
 
 #[typetag::serde]
 impl Factor for DirectionalPriorSE3 {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         self.directions.len()
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
     }
     fn evaluate(
         &self,

@@ -102,7 +102,7 @@ use crate::pose_interpolation::{
 };
 use nalgebra::{DMatrixViewMut, Matrix6, Vector6};
 use rigcal_engine::factor::{scalar_as, variable_as};
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, RobustKernel, Values, Variable, VectorVariable, SE3};
+use rigcal_engine::{Factor, FactorCore, FactorError, Key, NoiseModel, Values, Variable, VectorVariable, SE3};
 use serde::{Deserialize, Serialize};
 
 /// A measured relative motion with its covariance (`[ω; v]`, right tangent of the motion).
@@ -173,16 +173,14 @@ enum DeltaRate {
 /// `Log((X B̃)⁻¹ A X)`; see the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct HandEyeFactor {
-    keys: Vec<Key>,
+    #[serde(flatten)]
+    core: FactorCore,
     has_scale: bool,
     lidar_motion: SE3,
     lidar_covariance: Matrix6<f64>,
     camera: CameraMotion,
     camera_covariance: Matrix6<f64>,
     reference: HandEyeReference,
-    noise: NoiseModel,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    robust: Option<RobustKernel>,
 }
 
 /// Everything the residual and its Jacobians need at one point.
@@ -329,25 +327,19 @@ impl HandEyeFactor {
         check_covariance6("camera motion covariance", &camera_covariance)?;
         reference.check()?;
         let mut f = Self {
-            keys,
+            core: FactorCore::new(keys, NoiseModel::unit(6)),
             has_scale,
             lidar_motion: lidar.motion,
             lidar_covariance: lidar.covariance,
             camera,
             camera_covariance,
             reference,
-            noise: NoiseModel::unit(6),
-            robust: None,
         };
-        f.noise = f.propagate(&reference)?;
+        f.core.noise = f.propagate(&reference)?;
         Ok(f)
     }
 
-    /// The same factor with a robust kernel.
-    pub fn with_robust(mut self, kernel: RobustKernel) -> Self {
-        self.robust = Some(kernel);
-        self
-    }
+    rigcal_engine::impl_with_robust!();
 
     /// The reference at which the noise was last propagated.
     pub fn reference(&self) -> &HandEyeReference {
@@ -376,7 +368,7 @@ impl HandEyeFactor {
 
     /// The residual covariance `Σ_r` of the current noise model.
     pub fn residual_covariance(&self) -> Matrix6<f64> {
-        Matrix6::from_column_slice(self.noise.covariance().as_slice())
+        Matrix6::from_column_slice(self.core.noise.covariance().as_slice())
     }
 
     /// Re-propagates `Σ_A`, `Σ_B` to the residual at a new reference (e.g. the estimate of a
@@ -387,7 +379,7 @@ impl HandEyeFactor {
             reference.scale = self.reference.scale;
         }
         reference.check()?;
-        self.noise = self.propagate(&reference)?;
+        self.core.noise = self.propagate(&reference)?;
         self.reference = reference;
         Ok(())
     }
@@ -397,20 +389,23 @@ impl HandEyeFactor {
     pub fn repropagate_noise_at(&mut self, values: &Values) -> Result<(), CalibrationInputError> {
         let missing = |k: Key| CalibrationInputError::NonFinite { what: format!("value of variable {k} (missing)") };
         let expected = 1 + usize::from(self.has_scale) + usize::from(self.has_time_offset());
-        if self.keys.len() != expected {
+        if self.core.keys.len() != expected {
             return Err(CalibrationInputError::NotApplicable(format!(
                 "hand-eye factor has {} keys, expected {expected}",
-                self.keys.len()
+                self.core.keys.len()
             )));
         }
-        let x = *values.get::<SE3>(self.keys[0]).ok_or_else(|| missing(self.keys[0]))?;
+        let x = *values.get::<SE3>(self.core.keys[0]).ok_or_else(|| missing(self.core.keys[0]))?;
         let scalar = |k: Key| -> Result<f64, CalibrationInputError> {
             let v = values.get::<VectorVariable>(k).ok_or_else(|| missing(k))?;
             v.0.iter().next().copied().filter(|_| v.0.len() == 1).ok_or_else(|| missing(k))
         };
-        let scale = if self.has_scale { scalar(self.keys[1])? } else { self.reference.scale };
-        let time_offset =
-            if self.has_time_offset() { scalar(self.keys[self.keys.len() - 1])? } else { self.reference.time_offset };
+        let scale = if self.has_scale { scalar(self.core.keys[1])? } else { self.reference.scale };
+        let time_offset = if self.has_time_offset() {
+            scalar(self.core.keys[self.core.keys.len() - 1])?
+        } else {
+            self.reference.time_offset
+        };
         self.repropagate_noise(&HandEyeReference::new(x, scale, time_offset))
     }
 
@@ -472,17 +467,9 @@ impl HandEyeFactor {
 
 #[typetag::serde]
 impl Factor for HandEyeFactor {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         6
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn robust_kernel(&self) -> Option<&RobustKernel> {
-        self.robust.as_ref()
     }
     fn evaluate(
         &self,
@@ -492,10 +479,10 @@ impl Factor for HandEyeFactor {
     ) -> Result<(), FactorError> {
         let has_delta = self.has_time_offset();
         let expected = 1 + usize::from(self.has_scale) + usize::from(has_delta);
-        if self.keys.len() != expected || vars.len() != expected {
+        if self.core.keys.len() != expected || vars.len() != expected {
             return Err(FactorError::Undefined(format!(
                 "hand-eye factor expects {expected} variables, has {} keys and got {}",
-                self.keys.len(),
+                self.core.keys.len(),
                 vars.len()
             )));
         }
@@ -537,6 +524,7 @@ mod tests {
     use crate::pose_interpolation::Interpolation;
     use rand::{rngs::StdRng, Rng, SeedableRng};
     use rigcal_engine::numeric::check_jacobians;
+    use rigcal_engine::RobustKernel;
 
     fn random_pose(rng: &mut StdRng, angle: f64, dist: f64) -> SE3 {
         SE3::exp(&Vector6::from_fn(|k, _| rng.random_range(-1.0..1.0) * if k < 3 { angle } else { dist }))

@@ -33,11 +33,11 @@
 //! is the distance itself, in metres.
 //!
 //! The correspondences are plain data (serialized with the factor); re-associating them is the
-//! job of [`crate::icp_registration`], which builds a new factor per association.
+//! job of `rigcal_solvers::icp_registration`, which builds a new factor per association.
 
 use nalgebra::{DMatrixViewMut, Matrix3, Vector3};
 use rigcal_engine::factor::variable_as;
-use rigcal_engine::{Factor, FactorError, Key, NoiseError, NoiseModel, RobustKernel, Variable, SE3};
+use rigcal_engine::{Factor, FactorCore, FactorError, Key, NoiseError, NoiseModel, RobustKernel, Variable, SE3};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -102,10 +102,10 @@ pub(crate) fn check_keys(keys: &[Key]) -> Result<(), IcpFactorError> {
 /// Point-to-plane ICP residuals `n_iᵀ(T p_i − q_i)`; see the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct IcpPointToPlaneFactor {
-    keys: Vec<Key>,
+    #[serde(flatten)]
+    core: FactorCore,
     correspondences: Vec<PlaneCorrespondence>,
     sigma: f64,
-    noise: NoiseModel,
     /// Applied per correspondence by the factor itself (not reported to the engine).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     kernel: Option<RobustKernel>,
@@ -144,7 +144,7 @@ impl IcpPointToPlaneFactor {
             }
             c.normal /= norm;
         }
-        Ok(Self { keys, correspondences, sigma, noise, kernel: None })
+        Ok(Self { core: FactorCore::new(keys, noise), correspondences, sigma, kernel: None })
     }
 
     /// The same factor with a robust kernel on every correspondence (scale in units of `σ`).
@@ -171,14 +171,9 @@ impl IcpPointToPlaneFactor {
 
 #[typetag::serde]
 impl Factor for IcpPointToPlaneFactor {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         self.correspondences.len()
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
     }
     fn evaluate(
         &self,
@@ -186,8 +181,8 @@ impl Factor for IcpPointToPlaneFactor {
         residual: &mut [f64],
         jacobian: Option<DMatrixViewMut<'_, f64>>,
     ) -> Result<(), FactorError> {
-        let two = self.keys.len() == 2;
-        let t = scan_to_map(self.keys.len(), vars)?;
+        let two = self.core.keys.len() == 2;
+        let t = scan_to_map(self.core.keys.len(), vars)?;
         let r: Matrix3<f64> = t.rotation.matrix();
         let inv_s2 = 1.0 / (self.sigma * self.sigma);
         let mut jac = jacobian;

@@ -25,7 +25,7 @@
 use crate::icp_point_to_plane::{check_keys, robust_scale, scan_to_map, IcpFactorError};
 use nalgebra::{DMatrixViewMut, Matrix3, Vector3};
 use rigcal_engine::lie::so3::hat;
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, RobustKernel, Variable};
+use rigcal_engine::{Factor, FactorCore, FactorError, Key, NoiseModel, RobustKernel, Variable};
 use serde::{Deserialize, Serialize};
 
 /// A scan point with its associated map point.
@@ -40,10 +40,10 @@ pub struct PointCorrespondence {
 /// Point-to-point ICP residuals `T p_i − q_i`; see the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct IcpPointToPointFactor {
-    keys: Vec<Key>,
+    #[serde(flatten)]
+    core: FactorCore,
     correspondences: Vec<PointCorrespondence>,
     sigma: f64,
-    noise: NoiseModel,
     /// Applied per correspondence by the factor itself (not reported to the engine).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     kernel: Option<RobustKernel>,
@@ -73,7 +73,7 @@ impl IcpPointToPointFactor {
         {
             return Err(IcpFactorError::BadCorrespondence(i));
         }
-        Ok(Self { keys, correspondences, sigma, noise, kernel: None })
+        Ok(Self { core: FactorCore::new(keys, noise), correspondences, sigma, kernel: None })
     }
 
     /// The same factor with a robust kernel on every correspondence (scale in units of `σ`).
@@ -100,14 +100,9 @@ impl IcpPointToPointFactor {
 
 #[typetag::serde]
 impl Factor for IcpPointToPointFactor {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         3 * self.correspondences.len()
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
     }
     fn evaluate(
         &self,
@@ -115,8 +110,8 @@ impl Factor for IcpPointToPointFactor {
         residual: &mut [f64],
         jacobian: Option<DMatrixViewMut<'_, f64>>,
     ) -> Result<(), FactorError> {
-        let two = self.keys.len() == 2;
-        let t = scan_to_map(self.keys.len(), vars)?;
+        let two = self.core.keys.len() == 2;
+        let t = scan_to_map(self.core.keys.len(), vars)?;
         let r: Matrix3<f64> = t.rotation.matrix();
         let inv_s2 = 1.0 / (self.sigma * self.sigma);
         let mut jac = jacobian;

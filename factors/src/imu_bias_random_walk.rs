@@ -17,14 +17,14 @@
 use crate::imu_preintegration::ImuError;
 use nalgebra::DMatrixViewMut;
 use rigcal_engine::factor::variable_as;
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, Variable, VectorVariable};
+use rigcal_engine::{Factor, FactorCore, FactorError, Key, NoiseModel, Variable, VectorVariable};
 use serde::{Deserialize, Serialize};
 
 /// `b_j − b_i` with the random-walk covariance; see the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ImuBiasRandomWalk {
-    keys: [Key; 2],
-    noise: NoiseModel,
+    #[serde(flatten)]
+    core: FactorCore<[Key; 2]>,
 }
 
 impl ImuBiasRandomWalk {
@@ -46,7 +46,7 @@ impl ImuBiasRandomWalk {
         }
         let (sa, sg) = (accel_random_walk * dt.sqrt(), gyro_random_walk * dt.sqrt());
         let noise = NoiseModel::diagonal(&[sa, sa, sa, sg, sg, sg]).map_err(|e| ImuError::Covariance(e.to_string()))?;
-        Ok(Self { keys: [bias_i, bias_j], noise })
+        Ok(Self { core: FactorCore::new([bias_i, bias_j], noise) })
     }
 
     /// The same residual with any 6-dimensional noise model. Errors if its dimension is not 6.
@@ -54,7 +54,7 @@ impl ImuBiasRandomWalk {
         if noise.dim() != 6 {
             return Err(ImuError::Covariance(format!("noise model has dimension {}, expected 6", noise.dim())));
         }
-        Ok(Self { keys: [bias_i, bias_j], noise })
+        Ok(Self { core: FactorCore::new([bias_i, bias_j], noise) })
     }
 }
 
@@ -68,14 +68,9 @@ fn bias<'a>(vars: &[&'a dyn Variable], index: usize) -> Result<&'a VectorVariabl
 
 #[typetag::serde]
 impl Factor for ImuBiasRandomWalk {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         6
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
     }
     fn evaluate(
         &self,

@@ -43,7 +43,7 @@ use crate::imu_preintegration::{ImuError, PreintegratedImu};
 use nalgebra::{DMatrix, DMatrixViewMut, Matrix3, SMatrix, Vector3, Vector6};
 use rigcal_engine::factor::variable_as;
 use rigcal_engine::lie::hat;
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, Variable, VectorVariable, SE3, SO3};
+use rigcal_engine::{Factor, FactorCore, FactorError, Key, NoiseModel, Variable, VectorVariable, SE3, SO3};
 use serde::{Deserialize, Serialize};
 
 /// Residual and Jacobian blocks of the IMU residual at IMU poses.
@@ -135,10 +135,10 @@ fn imu_residual(
 /// documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ImuFactor {
-    keys: [Key; 5],
+    #[serde(flatten)]
+    core: FactorCore<[Key; 5]>,
     /// The preintegrated measurement.
     pub preintegrated: PreintegratedImu,
-    noise: NoiseModel,
 }
 
 impl ImuFactor {
@@ -153,20 +153,15 @@ impl ImuFactor {
         preintegrated: PreintegratedImu,
     ) -> Result<Self, ImuError> {
         let noise = noise_from(&preintegrated)?;
-        Ok(Self { keys: [pose_i, vel_i, pose_j, vel_j, bias_i], preintegrated, noise })
+        Ok(Self { core: FactorCore::new([pose_i, vel_i, pose_j, vel_j, bias_i], noise), preintegrated })
     }
 }
 
 #[typetag::serde]
 impl Factor for ImuFactor {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         9
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
     }
     fn evaluate(
         &self,
@@ -193,10 +188,10 @@ impl Factor for ImuFactor {
 /// origin's. See the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ImuFactorWithExtrinsic {
-    keys: [Key; 6],
+    #[serde(flatten)]
+    core: FactorCore<[Key; 6]>,
     /// The preintegrated measurement (in the IMU frame).
     pub preintegrated: PreintegratedImu,
-    noise: NoiseModel,
 }
 
 impl ImuFactorWithExtrinsic {
@@ -212,20 +207,15 @@ impl ImuFactorWithExtrinsic {
         preintegrated: PreintegratedImu,
     ) -> Result<Self, ImuError> {
         let noise = noise_from(&preintegrated)?;
-        Ok(Self { keys: [pose_i, vel_i, pose_j, vel_j, bias_i, extrinsic], preintegrated, noise })
+        Ok(Self { core: FactorCore::new([pose_i, vel_i, pose_j, vel_j, bias_i, extrinsic], noise), preintegrated })
     }
 }
 
 #[typetag::serde]
 impl Factor for ImuFactorWithExtrinsic {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         9
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
     }
     fn evaluate(
         &self,

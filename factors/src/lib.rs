@@ -2,12 +2,18 @@
 //!
 //! The factors of rigcal, one file per factor, each with its math (residual, frames, units,
 //! noise) in its doc comment and analytic Jacobians checked against central differences in its
-//! tests; and the graph file formats (g2o, BAL) that turn files into factors and values.
+//! tests; what factors need to be built (camera models, IMU preintegration, SE(3) pose
+//! interpolation, the k-d-tree point-cloud map of the ICP factors); and the graph file formats
+//! (g2o, BAL) that turn files into factors and values. Depends on `rigcal-engine` only.
 //!
-//! What it is not for: solving (that is `rigcal-engine`) or reading sensor recordings (that is
-//! `rigcal-sensors`).
+//! What it is not for: solving (the engine is `rigcal-engine`; the solvers built on these
+//! factors, closed-form and certified hand-eye, chordal initialization and ICP registration,
+//! are `rigcal-solvers`) or reading sensor recordings (that is `rigcal-sensors`).
 //!
-//! Adding a factor: one new file here with a struct, `#[typetag::serde] impl Factor`, its
+//! Adding a factor: one new file here with a struct holding a `#[serde(flatten)]`
+//! [`FactorCore`](rigcal_engine::FactorCore) (keys, noise model, robust kernel) next to the
+//! factor's own data, `#[typetag::serde] impl Factor` with
+//! [`impl_factor_core!`](rigcal_engine::impl_factor_core) and the residual and Jacobians, the
 //! doc-commented math and a Jacobian test using `rigcal_engine::numeric::check_jacobians`; then
 //! a `pub mod` line below. Nothing in the engine changes.
 
@@ -16,13 +22,9 @@ pub mod between_se2;
 pub mod between_se3;
 pub mod board_pnp;
 pub mod camera_model;
-pub mod chordal_initialization;
 pub mod directional_prior_se3;
 pub mod g2o;
 pub mod hand_eye;
-#[cfg(feature = "certify")]
-pub mod hand_eye_certify;
-pub mod hand_eye_closed_form;
 pub mod imu_bias_random_walk;
 pub mod imu_factor;
 pub mod imu_preintegration;
@@ -43,7 +45,6 @@ pub use between_se3::BetweenSE3;
 pub use board_pnp::{solve_board_pose, BoardPnpFactor, BoardPose, BoardTarget};
 pub use camera_model::{CameraModel, Distortion, DistortionKind};
 pub use hand_eye::{HandEyeFactor, HandEyeReference, MeasuredMotion};
-pub use hand_eye_closed_form::{solve_hand_eye, solve_hand_eye_ransac, ClosedFormOptions, MotionPair, RansacOptions};
 pub use imu_bias_random_walk::ImuBiasRandomWalk;
 pub use imu_factor::{ImuFactor, ImuFactorWithExtrinsic};
 pub use imu_preintegration::{ImuError, ImuParams, NavState, PreintegratedImu};
@@ -60,9 +61,7 @@ pub use snavely_reprojection::SnavelyReprojection;
 pub use vo_between::{SpeedDependentNoise, VoBetweenFactor};
 pub mod icp_point_to_plane;
 pub mod icp_point_to_point;
-pub mod icp_registration;
 pub mod point_cloud_map;
 pub use icp_point_to_plane::{IcpFactorError, IcpPointToPlaneFactor, PlaneCorrespondence};
 pub use icp_point_to_point::{IcpPointToPointFactor, PointCorrespondence};
-pub use icp_registration::{register_icp, IcpError, IcpMetric, IcpOptions, IcpRegistration, IcpResult};
 pub use point_cloud_map::{MapError, MapOptions, PointCloudMap};

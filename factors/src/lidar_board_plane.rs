@@ -31,7 +31,7 @@
 use nalgebra::{DMatrixViewMut, Matrix3, SymmetricEigen, Vector3};
 use rigcal_engine::factor::variable_as;
 use rigcal_engine::lie::so3::hat;
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, RobustKernel, Variable, SE3, SO3};
+use rigcal_engine::{Factor, FactorCore, FactorError, Key, NoiseModel, Variable, SE3, SO3};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -198,12 +198,10 @@ impl BoardGeometry {
 /// Point-to-board-plane distances of LiDAR points; see the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct LidarBoardPlaneFactor {
-    keys: [Key; 2],
+    #[serde(flatten)]
+    pub(crate) core: FactorCore<[Key; 2]>,
     /// The LiDAR points on the board (LiDAR frame, metres).
     pub points: Vec<Vector3<f64>>,
-    noise: NoiseModel,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    robust: Option<RobustKernel>,
 }
 
 impl LidarBoardPlaneFactor {
@@ -220,29 +218,19 @@ impl LidarBoardPlaneFactor {
             return Err(PlaneError::BadSigma(range_sigma));
         }
         let noise = NoiseModel::isotropic(points.len(), range_sigma).map_err(|_| PlaneError::BadSigma(range_sigma))?;
-        Ok(Self { keys: [lidar_camera, camera_board], points: points.to_vec(), noise, robust: None })
+        Ok(Self { core: FactorCore::new([lidar_camera, camera_board], noise), points: points.to_vec() })
     }
 
-    /// The same factor with a robust kernel (on the whole set's squared error).
-    pub fn with_robust(mut self, kernel: RobustKernel) -> Self {
-        self.robust = Some(kernel);
-        self
+    rigcal_engine::impl_with_robust! {
+        /// The same factor with a robust kernel (on the whole set's squared error).
     }
 }
 
 #[typetag::serde]
 impl Factor for LidarBoardPlaneFactor {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         self.points.len()
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn robust_kernel(&self) -> Option<&RobustKernel> {
-        self.robust.as_ref()
     }
     fn evaluate(
         &self,
@@ -281,6 +269,7 @@ mod tests {
     use nalgebra::Vector6;
     use rand::{rngs::StdRng, Rng, SeedableRng};
     use rigcal_engine::numeric::check_jacobians;
+    use rigcal_engine::RobustKernel;
 
     fn random_pose(rng: &mut StdRng, angle: f64, dist: f64) -> SE3 {
         let mut xi = Vector6::zeros();

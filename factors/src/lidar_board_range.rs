@@ -29,7 +29,7 @@
 use crate::lidar_board_plane::{BoardGeometry, LidarBoardPlaneFactor, PlaneError};
 use nalgebra::{DMatrixViewMut, Vector3};
 use rigcal_engine::lie::so3::hat;
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, RobustKernel, Variable};
+use rigcal_engine::{Factor, FactorError, Key, Variable};
 use serde::{Deserialize, Serialize};
 
 /// Smallest `|cos|` of the angle between a ray and the board normal for which the range
@@ -61,9 +61,9 @@ impl LidarBoardRangeFactor {
         Ok(Self { board })
     }
 
-    /// The same factor with a robust kernel (on the whole set's squared error).
-    pub fn with_robust(self, kernel: RobustKernel) -> Self {
-        Self { board: self.board.with_robust(kernel) }
+    rigcal_engine::impl_with_robust! {
+        /// The same factor with a robust kernel (on the whole set's squared error).
+        board.core
     }
 
     /// The LiDAR points on the board (LiDAR frame, metres).
@@ -74,17 +74,9 @@ impl LidarBoardRangeFactor {
 
 #[typetag::serde]
 impl Factor for LidarBoardRangeFactor {
-    fn keys(&self) -> &[Key] {
-        self.board.keys()
-    }
+    rigcal_engine::impl_factor_core!(board.core);
     fn residual_dim(&self) -> usize {
         self.board.residual_dim()
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        self.board.noise_model()
-    }
-    fn robust_kernel(&self) -> Option<&RobustKernel> {
-        self.board.robust_kernel()
     }
     fn evaluate(
         &self,

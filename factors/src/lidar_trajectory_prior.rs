@@ -60,7 +60,7 @@ use crate::pose_interpolation::{
 };
 use nalgebra::{DMatrixViewMut, Matrix6};
 use rigcal_engine::factor::{scalar_as, variable_as};
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, RobustKernel, Variable, SE3};
+use rigcal_engine::{Factor, FactorCore, FactorError, Key, NoiseModel, Variable, SE3};
 use serde::{Deserialize, Serialize};
 
 /// The estimate at which a [`LidarTrajectoryPrior`]'s noise is propagated.
@@ -82,14 +82,12 @@ impl LidarPriorReference {
 /// `Log((T_world_lidar(t + δ) X)⁻¹ T_world_camera)`; see the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct LidarTrajectoryPrior {
-    keys: Vec<Key>,
+    #[serde(flatten)]
+    core: FactorCore,
     camera_stamp: f64,
     lidar_poses: PoseSnippet,
     lidar_covariance: Matrix6<f64>,
     reference: LidarPriorReference,
-    noise: NoiseModel,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    robust: Option<RobustKernel>,
 }
 
 impl LidarTrajectoryPrior {
@@ -130,27 +128,21 @@ impl LidarTrajectoryPrior {
         check_finite("camera stamp", camera_stamp)?;
         check_covariance6("LiDAR pose covariance", &lidar_covariance)?;
         let mut f = Self {
-            keys,
+            core: FactorCore::new(keys, NoiseModel::unit(6)),
             camera_stamp,
             lidar_poses,
             lidar_covariance,
             reference,
-            noise: NoiseModel::unit(6),
-            robust: None,
         };
         f.set_noise(reference)?;
         Ok(f)
     }
 
-    /// The same factor with a robust kernel.
-    pub fn with_robust(mut self, kernel: RobustKernel) -> Self {
-        self.robust = Some(kernel);
-        self
-    }
+    rigcal_engine::impl_with_robust!();
 
     /// `true` if the factor has a time-offset variable.
     pub fn has_time_offset(&self) -> bool {
-        self.keys.len() == 3
+        self.core.keys.len() == 3
     }
 
     /// The camera stamp `t`.
@@ -174,7 +166,7 @@ impl LidarTrajectoryPrior {
 
     /// The residual covariance `Σ_r = Ad(X⁻¹) Σ_L Ad(X⁻¹)ᵀ`.
     pub fn residual_covariance(&self) -> Matrix6<f64> {
-        Matrix6::from_column_slice(self.noise.covariance().as_slice())
+        Matrix6::from_column_slice(self.core.noise.covariance().as_slice())
     }
 
     /// Re-propagates `Σ_L` at a new reference `X` (and checks that the snippet covers the new
@@ -193,7 +185,7 @@ impl LidarTrajectoryPrior {
         self.predicted_camera_pose(&reference.extrinsic, reference.time_offset)?;
         let ad = reference.extrinsic.inverse().adjoint();
         let cov = symmetrize6(&(ad * self.lidar_covariance * ad.transpose()));
-        self.noise = noise_from_covariance6("propagated LiDAR prior covariance", &cov)?;
+        self.core.noise = noise_from_covariance6("propagated LiDAR prior covariance", &cov)?;
         self.reference = reference;
         Ok(())
     }
@@ -201,17 +193,9 @@ impl LidarTrajectoryPrior {
 
 #[typetag::serde]
 impl Factor for LidarTrajectoryPrior {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         6
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn robust_kernel(&self) -> Option<&RobustKernel> {
-        self.robust.as_ref()
     }
     fn evaluate(
         &self,
@@ -219,10 +203,10 @@ impl Factor for LidarTrajectoryPrior {
         residual: &mut [f64],
         jacobian: Option<DMatrixViewMut<'_, f64>>,
     ) -> Result<(), FactorError> {
-        if vars.len() != self.keys.len() || !(2..=3).contains(&vars.len()) {
+        if vars.len() != self.core.keys.len() || !(2..=3).contains(&vars.len()) {
             return Err(FactorError::Undefined(format!(
                 "LiDAR prior has {} keys and got {} variables",
-                self.keys.len(),
+                self.core.keys.len(),
                 vars.len()
             )));
         }
@@ -264,6 +248,7 @@ mod tests {
     use nalgebra::Vector6;
     use rand::{rngs::StdRng, Rng, SeedableRng};
     use rigcal_engine::numeric::check_jacobians;
+    use rigcal_engine::RobustKernel;
     use rigcal_engine::VectorVariable;
 
     fn random_pose(rng: &mut StdRng, angle: f64, dist: f64) -> SE3 {

@@ -8,18 +8,16 @@
 
 use nalgebra::{DMatrixViewMut, Vector3};
 use rigcal_engine::factor::variable_as;
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, RobustKernel, Variable, SE3};
+use rigcal_engine::{Factor, FactorCore, FactorError, Key, NoiseModel, Variable, SE3};
 use serde::{Deserialize, Serialize};
 
 /// `p − z`; see the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PositionPriorSE3 {
-    keys: [Key; 1],
+    #[serde(flatten)]
+    core: FactorCore<[Key; 1]>,
     /// The measured position `z` (metres, world frame).
     pub measured: Vector3<f64>,
-    noise: NoiseModel,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    robust: Option<RobustKernel>,
 }
 
 impl PositionPriorSE3 {
@@ -31,28 +29,18 @@ impl PositionPriorSE3 {
         if !measured.iter().all(|v| v.is_finite()) {
             return Err(format!("the measured position is not finite: {measured:?}"));
         }
-        Ok(Self { keys: [key], measured, noise, robust: None })
+        Ok(Self { core: FactorCore::new([key], noise), measured })
     }
-    /// The same factor with a robust kernel (GPS outliers).
-    pub fn with_robust(mut self, kernel: RobustKernel) -> Self {
-        self.robust = Some(kernel);
-        self
+    rigcal_engine::impl_with_robust! {
+        /// The same factor with a robust kernel (GPS outliers).
     }
 }
 
 #[typetag::serde]
 impl Factor for PositionPriorSE3 {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         3
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn robust_kernel(&self) -> Option<&RobustKernel> {
-        self.robust.as_ref()
     }
     fn evaluate(
         &self,

@@ -2,35 +2,30 @@
 
 use nalgebra::DMatrixViewMut;
 use rigcal_engine::factor::variable_as;
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, Variable, SE2};
+use rigcal_engine::{Factor, FactorCore, FactorError, Key, NoiseModel, Variable, SE2};
 use serde::{Deserialize, Serialize};
 
 /// `Log(Z⁻¹ T)` on SE(2).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PriorSE2 {
-    keys: [Key; 1],
+    #[serde(flatten)]
+    core: FactorCore<[Key; 1]>,
     /// The prior mean.
     pub measured: SE2,
-    noise: NoiseModel,
 }
 
 impl PriorSE2 {
     /// A prior on `key`.
     pub fn new(key: Key, measured: SE2, noise: NoiseModel) -> Self {
-        Self { keys: [key], measured, noise }
+        Self { core: FactorCore::new([key], noise), measured }
     }
 }
 
 #[typetag::serde]
 impl Factor for PriorSE2 {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         3
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
     }
     fn evaluate(
         &self,

@@ -6,45 +6,31 @@
 
 use nalgebra::DMatrixViewMut;
 use rigcal_engine::factor::variable_as;
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, RobustKernel, Variable, SE3};
+use rigcal_engine::{Factor, FactorCore, FactorError, Key, NoiseModel, Variable, SE3};
 use serde::{Deserialize, Serialize};
 
 /// `Log(Z⁻¹ T)`; see the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PriorSE3 {
-    keys: [Key; 1],
+    #[serde(flatten)]
+    core: FactorCore<[Key; 1]>,
     /// The prior mean `Z`.
     pub measured: SE3,
-    noise: NoiseModel,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    robust: Option<RobustKernel>,
 }
 
 impl PriorSE3 {
     /// A prior on `key`.
     pub fn new(key: Key, measured: SE3, noise: NoiseModel) -> Self {
-        Self { keys: [key], measured, noise, robust: None }
+        Self { core: FactorCore::new([key], noise), measured }
     }
-    /// The same factor with a robust kernel.
-    pub fn with_robust(mut self, kernel: RobustKernel) -> Self {
-        self.robust = Some(kernel);
-        self
-    }
+    rigcal_engine::impl_with_robust!();
 }
 
 #[typetag::serde]
 impl Factor for PriorSE3 {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         6
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn robust_kernel(&self) -> Option<&RobustKernel> {
-        self.robust.as_ref()
     }
     fn evaluate(
         &self,

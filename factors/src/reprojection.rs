@@ -36,7 +36,7 @@ use crate::camera_model::{CameraError, CameraModel};
 use nalgebra::{DMatrixViewMut, Matrix3, Matrix3x6, Vector2, Vector3};
 use rigcal_engine::factor::variable_as;
 use rigcal_engine::lie::so3::hat;
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, Point3, RobustKernel, Variable, VectorVariable, SE3};
+use rigcal_engine::{Factor, FactorCore, FactorError, Key, NoiseModel, Point3, Variable, VectorVariable, SE3};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -81,7 +81,8 @@ pub(crate) fn camera_from(
 /// `π(T_body_camera⁻¹ T_world_body⁻¹ p_w) − z`; see the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ReprojectionFactor {
-    keys: Vec<Key>,
+    #[serde(flatten)]
+    core: FactorCore,
     /// The observed pixel `z = (u, v)`.
     pub measured: Vector2<f64>,
     /// The camera model (its intrinsics are used unless an intrinsics variable is attached).
@@ -91,9 +92,6 @@ pub struct ReprojectionFactor {
     fixed_extrinsic: Option<SE3>,
     #[serde(default)]
     has_intrinsics: bool,
-    noise: NoiseModel,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    robust: Option<RobustKernel>,
 }
 
 impl ReprojectionFactor {
@@ -115,7 +113,7 @@ impl ReprojectionFactor {
                 return Err(CameraFactorError::NonFinite("extrinsic".into()));
             }
         }
-        Ok(Self { keys, measured, camera, fixed_extrinsic, has_intrinsics: false, noise, robust: None })
+        Ok(Self { core: FactorCore::new(keys, noise), measured, camera, fixed_extrinsic, has_intrinsics: false })
     }
 
     /// Keys `[T_world_body, T_body_camera, landmark]`; `noise` of dimension 2 (pixels).
@@ -157,17 +155,13 @@ impl ReprojectionFactor {
     /// camera model) is appended to the keys.
     pub fn with_intrinsics(mut self, key: Key) -> Self {
         if !self.has_intrinsics {
-            self.keys.push(key);
+            self.core.keys.push(key);
             self.has_intrinsics = true;
         }
         self
     }
 
-    /// The same factor with a robust kernel.
-    pub fn with_robust(mut self, kernel: RobustKernel) -> Self {
-        self.robust = Some(kernel);
-        self
-    }
+    rigcal_engine::impl_with_robust!();
 
     /// The constant extrinsic `T_body_camera`, if it is not a variable.
     pub fn fixed_extrinsic(&self) -> Option<&SE3> {
@@ -177,17 +171,9 @@ impl ReprojectionFactor {
 
 #[typetag::serde]
 impl Factor for ReprojectionFactor {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         2
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn robust_kernel(&self) -> Option<&RobustKernel> {
-        self.robust.as_ref()
     }
     fn evaluate(
         &self,
@@ -249,6 +235,7 @@ mod tests {
     use nalgebra::Vector6;
     use rand::{rngs::StdRng, Rng, SeedableRng};
     use rigcal_engine::numeric::check_jacobians;
+    use rigcal_engine::RobustKernel;
 
     fn random_pose(rng: &mut StdRng, angle: f64, dist: f64) -> SE3 {
         let mut xi = Vector6::zeros();

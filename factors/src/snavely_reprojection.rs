@@ -26,45 +26,31 @@ use crate::snavely_camera::SnavelyCamera;
 use nalgebra::{DMatrixViewMut, Matrix2x3, Matrix3, Vector2};
 use rigcal_engine::factor::variable_as;
 use rigcal_engine::lie::so3::hat;
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, Point3, RobustKernel, Variable};
+use rigcal_engine::{Factor, FactorCore, FactorError, Key, NoiseModel, Point3, Variable};
 use serde::{Deserialize, Serialize};
 
 /// Pixel observation of a landmark by a Snavely camera; see the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SnavelyReprojection {
-    keys: [Key; 2],
+    #[serde(flatten)]
+    core: FactorCore<[Key; 2]>,
     /// Observed pixel (origin at the image centre, y up).
     pub observed: Vector2<f64>,
-    noise: NoiseModel,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    robust: Option<RobustKernel>,
 }
 
 impl SnavelyReprojection {
     /// Observation `observed` of landmark `point` by `camera`, with pixel noise `noise`.
     pub fn new(camera: Key, point: Key, observed: Vector2<f64>, noise: NoiseModel) -> Self {
-        Self { keys: [camera, point], observed, noise, robust: None }
+        Self { core: FactorCore::new([camera, point], noise), observed }
     }
-    /// The same factor with a robust kernel.
-    pub fn with_robust(mut self, kernel: RobustKernel) -> Self {
-        self.robust = Some(kernel);
-        self
-    }
+    rigcal_engine::impl_with_robust!();
 }
 
 #[typetag::serde]
 impl Factor for SnavelyReprojection {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         2
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn robust_kernel(&self) -> Option<&RobustKernel> {
-        self.robust.as_ref()
     }
     fn evaluate(
         &self,

@@ -53,7 +53,7 @@ use crate::pose_interpolation::{
 };
 use nalgebra::{DMatrixViewMut, Matrix6, Vector6};
 use rigcal_engine::factor::{scalar_as, variable_as};
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, RobustKernel, Variable, SE3};
+use rigcal_engine::{Factor, FactorCore, FactorError, Key, NoiseModel, Variable, SE3};
 use serde::{Deserialize, Serialize};
 
 /// The speed-dependent VO covariance `Σ_rv = (v + λ) Σ_r0 / k` of eq. 13 (see the module
@@ -163,7 +163,8 @@ impl SpeedDependentNoise {
 /// `Log(Z̃⁻¹ T_i⁻¹ T_j)` with `Σ_rv = (v + λ) Σ_r0 / k`; see the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct VoBetweenFactor {
-    keys: Vec<Key>,
+    #[serde(flatten)]
+    core: FactorCore,
     /// The measured motion `Z` (translation in camera units).
     measured: SE3,
     sampling_period: f64,
@@ -171,9 +172,6 @@ pub struct VoBetweenFactor {
     /// The scale at which the speed was computed (`None`: no scale, speed in camera units/s).
     reference_scale: Option<f64>,
     speed: f64,
-    noise: NoiseModel,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    robust: Option<RobustKernel>,
 }
 
 impl VoBetweenFactor {
@@ -214,14 +212,12 @@ impl VoBetweenFactor {
         check_pose("measured VO motion", &measured)?;
         check_positive("VO sampling period", sampling_period)?;
         let mut f = Self {
-            keys,
+            core: FactorCore::new(keys, NoiseModel::unit(6)),
             measured,
             sampling_period,
             speed_noise: noise.clone(),
             reference_scale,
             speed: 0.0,
-            noise: NoiseModel::unit(6),
-            robust: None,
         };
         f.update_noise()?;
         Ok(f)
@@ -232,16 +228,12 @@ impl VoBetweenFactor {
         let speed = distance / self.sampling_period;
         check_finite("VO speed", speed)?;
         let cov = self.speed_noise.covariance(speed)?;
-        self.noise = noise_from_covariance6("speed-dependent VO covariance Σ_rv", &cov)?;
+        self.core.noise = noise_from_covariance6("speed-dependent VO covariance Σ_rv", &cov)?;
         self.speed = speed;
         Ok(())
     }
 
-    /// The same factor with a robust kernel.
-    pub fn with_robust(mut self, kernel: RobustKernel) -> Self {
-        self.robust = Some(kernel);
-        self
-    }
+    rigcal_engine::impl_with_robust!();
 
     /// The measured motion `Z` (camera units).
     pub fn measured(&self) -> &SE3 {
@@ -255,7 +247,7 @@ impl VoBetweenFactor {
 
     /// The residual covariance `Σ_rv`.
     pub fn covariance(&self) -> Matrix6<f64> {
-        Matrix6::from_column_slice(self.noise.covariance().as_slice())
+        Matrix6::from_column_slice(self.core.noise.covariance().as_slice())
     }
 
     /// Recomputes the metric speed and `Σ_rv` at a new scale estimate (only for factors made by
@@ -278,17 +270,9 @@ impl VoBetweenFactor {
 
 #[typetag::serde]
 impl Factor for VoBetweenFactor {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         6
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn robust_kernel(&self) -> Option<&RobustKernel> {
-        self.robust.as_ref()
     }
     fn evaluate(
         &self,
@@ -296,10 +280,10 @@ impl Factor for VoBetweenFactor {
         residual: &mut [f64],
         jacobian: Option<DMatrixViewMut<'_, f64>>,
     ) -> Result<(), FactorError> {
-        if vars.len() != self.keys.len() || !(2..=3).contains(&vars.len()) {
+        if vars.len() != self.core.keys.len() || !(2..=3).contains(&vars.len()) {
             return Err(FactorError::Undefined(format!(
                 "VO factor has {} keys and got {} variables",
-                self.keys.len(),
+                self.core.keys.len(),
                 vars.len()
             )));
         }
@@ -333,6 +317,7 @@ mod tests {
     use super::*;
     use rand::{rngs::StdRng, Rng, SeedableRng};
     use rigcal_engine::numeric::check_jacobians;
+    use rigcal_engine::RobustKernel;
     use rigcal_engine::VectorVariable;
 
     fn random_pose(rng: &mut StdRng, angle: f64, dist: f64) -> SE3 {

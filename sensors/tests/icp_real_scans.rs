@@ -15,9 +15,9 @@
 use nalgebra::{Matrix4, Vector3, Vector6};
 use rand::{rngs::StdRng, Rng, SeedableRng};
 use rigcal_engine::{RobustKernel, SE3};
-use rigcal_factors::icp_registration::{register_icp, IcpMetric, IcpOptions, IcpResult};
 use rigcal_factors::point_cloud_map::{MapOptions, PointCloudMap};
 use rigcal_sensors::pointcloud::read_pcd;
+use rigcal_solvers::icp_registration::{register_icp, IcpMetric, IcpOptions, IcpResult};
 use std::path::PathBuf;
 
 fn scan(name: &str) -> Vec<Vector3<f64>> {

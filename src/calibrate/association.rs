@@ -45,10 +45,10 @@
 //! would span it is not formed.
 
 use rigcal_engine::SE3;
-use rigcal_factors::hand_eye_closed_form::MotionPair;
 use rigcal_factors::pose_interpolation::Interpolation;
 use rigcal_factors::PoseSnippet;
 use rigcal_sensors::Trajectory;
+use rigcal_solvers::hand_eye_closed_form::MotionPair;
 
 /// Settings of [`associate`] and [`motion_pairs`].
 #[derive(Clone, Debug, PartialEq)]

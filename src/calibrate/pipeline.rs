@@ -31,10 +31,10 @@ use crate::calibration_output::{
 };
 use nalgebra::{Matrix6, Vector6};
 use rigcal_engine::SE3;
-use rigcal_factors::hand_eye_closed_form::{solve_hand_eye_ransac, RansacOptions};
 use rigcal_factors::vo_between::SpeedDependentNoise;
 use rigcal_factors::PoseSnippet;
 use rigcal_sensors::Trajectory;
+use rigcal_solvers::hand_eye_closed_form::{solve_hand_eye_ransac, RansacOptions};
 use serde::{Deserialize, Serialize};
 
 /// How the time offset is obtained.
@@ -258,7 +258,7 @@ pub struct PairResidual {
 
 /// The residuals of `pairs` (with their camera-clock stamps `tau`) at `x` and `scales`.
 fn pair_residuals(
-    pairs: &[rigcal_factors::MotionPair],
+    pairs: &[rigcal_solvers::MotionPair],
     tau: &[(f64, f64)],
     ransac: &[bool],
     refined: &[bool],
@@ -903,8 +903,8 @@ impl PipelineResult {
 
 /// Runs the SDP certificate on `pairs` (feature `certify`) and records it in `result`.
 #[cfg(feature = "certify")]
-fn certify(pairs: &[rigcal_factors::MotionPair], metric: bool, result: &mut PipelineResult) {
-    use rigcal_factors::hand_eye_certify::{certify_hand_eye, CertifyError, CertifyOptions};
+fn certify(pairs: &[rigcal_solvers::MotionPair], metric: bool, result: &mut PipelineResult) {
+    use rigcal_solvers::hand_eye_certify::{certify_hand_eye, CertifyError, CertifyOptions};
     let options = CertifyOptions { estimate_scale: !metric, ..CertifyOptions::default() };
     match certify_hand_eye(pairs, &options) {
         Ok(c) => {
@@ -934,4 +934,4 @@ fn certify(pairs: &[rigcal_factors::MotionPair], metric: bool, result: &mut Pipe
 
 /// Without the feature `certify` there is no certificate.
 #[cfg(not(feature = "certify"))]
-fn certify(_pairs: &[rigcal_factors::MotionPair], _metric: bool, _result: &mut PipelineResult) {}
+fn certify(_pairs: &[rigcal_solvers::MotionPair], _metric: bool, _result: &mut PipelineResult) {}

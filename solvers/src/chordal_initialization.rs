@@ -18,22 +18,22 @@
 //! translation block of each edge's information. Both stages are one Gauss-Newton step on the
 //! engine. The weight `w_ij` is the mean diagonal of the edge's rotation information.
 
-use crate::BetweenSE3;
 use nalgebra::{DMatrix, DMatrixViewMut, Matrix3, Vector3};
 use rigcal_engine::factor::{factor_as, variable_as};
 use rigcal_engine::{
-    EngineError, Factor, FactorError, FactorGraph, Key, NoiseModel, Optimizer, SolverKind, SolverOptions, Values,
-    Variable, VectorVariable, SE3, SO3,
+    EngineError, Factor, FactorCore, FactorError, FactorGraph, Key, NoiseModel, Optimizer, SolverKind, SolverOptions,
+    Values, Variable, VectorVariable, SE3, SO3,
 };
+use rigcal_factors::BetweenSE3;
 use serde::{Deserialize, Serialize};
 
 /// `x_j − Zᵀ x_i` for rotation rows `x = R[r,:]ᵀ`; see the module documentation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ChordalRotationFactor {
-    keys: [Key; 2],
+    #[serde(flatten)]
+    core: FactorCore<[Key; 2]>,
     /// The measured relative rotation `Z` (row-major 3×3).
     pub rotation: [f64; 9],
-    noise: NoiseModel,
 }
 
 impl ChordalRotationFactor {
@@ -44,14 +44,9 @@ impl ChordalRotationFactor {
 
 #[typetag::serde]
 impl Factor for ChordalRotationFactor {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         3
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
     }
     fn evaluate(
         &self,
@@ -85,22 +80,17 @@ impl Factor for ChordalRotationFactor {
 /// `t_j − t_i − R_i t_ij` with `R_i` known; residual in metres.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct TranslationFactor {
-    keys: [Key; 2],
+    #[serde(flatten)]
+    core: FactorCore<[Key; 2]>,
     /// `R_i t_ij`, the measured translation rotated into the world frame.
     pub rotated_translation: Vector3<f64>,
-    noise: NoiseModel,
 }
 
 #[typetag::serde]
 impl Factor for TranslationFactor {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
+    rigcal_engine::impl_factor_core!();
     fn residual_dim(&self) -> usize {
         3
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
     }
     fn evaluate(
         &self,
@@ -168,7 +158,7 @@ pub fn chordal_initialization_interruptible(
             }
         }
         let noise = NoiseModel::isotropic(3, 1.0 / w.sqrt()).map_err(|e| EngineError::Linear(e.to_string()))?;
-        rot_graph.add(ChordalRotationFactor { keys: [i, j], rotation, noise });
+        rot_graph.add(ChordalRotationFactor { core: FactorCore::new([i, j], noise), rotation });
     }
     let rot_fixed: Vec<Key> = fixed.iter().copied().filter(|k| values.get::<SE3>(*k).is_some()).collect();
     let linear = SolverOptions { solver: SolverKind::GaussNewton, max_iterations: 1, ..SolverOptions::default() };
@@ -213,7 +203,10 @@ pub fn chordal_initialization_interruptible(
         let noise = NoiseModel::from_information(&world)
             .or_else(|_| NoiseModel::isotropic(3, 1.0 / (world.trace() / 3.0).max(1e-12).sqrt()))
             .map_err(|e| EngineError::Linear(e.to_string()))?;
-        tr_graph.add(TranslationFactor { keys: [i, j], rotated_translation: ri.act(&e.measured.translation), noise });
+        tr_graph.add(TranslationFactor {
+            core: FactorCore::new([i, j], noise),
+            rotated_translation: ri.act(&e.measured.translation),
+        });
     }
     stop()?;
     let mut opt = Optimizer::new(&tr_graph, &tr_values, fixed, linear)?;
@@ -259,7 +252,7 @@ mod tests {
                 rotation[3 * r + c] = z[(r, c)];
             }
         }
-        let f = ChordalRotationFactor { keys: [Key(0), Key(1)], rotation, noise: NoiseModel::unit(9) };
+        let f = ChordalRotationFactor { core: FactorCore::new([Key(0), Key(1)], NoiseModel::unit(9)), rotation };
         let xi = VectorVariable::from_slice(&(0..3).map(|_| rng.random_range(-1.0..1.0)).collect::<Vec<_>>());
         let xj = VectorVariable::from_slice(&(0..3).map(|_| rng.random_range(-1.0..1.0)).collect::<Vec<_>>());
         check_jacobians(&f, &[&xi, &xj], 1e-6, 1e-8).unwrap();
@@ -278,9 +271,8 @@ mod tests {
             assert!(r.iter().all(|x| x.abs() < 1e-12));
         }
         let t = TranslationFactor {
-            keys: [Key(0), Key(1)],
+            core: FactorCore::new([Key(0), Key(1)], NoiseModel::unit(3)),
             rotated_translation: Vector3::new(1.0, 2.0, 3.0),
-            noise: NoiseModel::unit(3),
         };
         check_jacobians(
             &t,

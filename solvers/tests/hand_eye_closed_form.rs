@@ -5,7 +5,7 @@
 use nalgebra::{Vector3, Vector6};
 use rand::{rngs::StdRng, Rng, SeedableRng};
 use rigcal_engine::{SE3, SO3};
-use rigcal_factors::hand_eye_closed_form::{
+use rigcal_solvers::hand_eye_closed_form::{
     solve_hand_eye, solve_hand_eye_ransac, ClosedFormError, ClosedFormOptions, MotionPair, RansacOptions,
 };
 

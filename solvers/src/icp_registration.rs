@@ -39,11 +39,11 @@
 //! gives three (rotation about its normal, two in-plane translations), a corridor (two parallel
 //! walls and a floor) one (translation along it).
 
-use crate::icp_point_to_plane::{IcpFactorError, IcpPointToPlaneFactor, PlaneCorrespondence};
-use crate::icp_point_to_point::{IcpPointToPointFactor, PointCorrespondence};
-use crate::point_cloud_map::PointCloudMap;
 use nalgebra::{DMatrix, Matrix6, SymmetricEigen, Vector3, Vector6};
 use rigcal_engine::{Factor, FactorGraph, Key, Optimizer, RobustKernel, SolverKind, SolverOptions, Values, SE3};
+use rigcal_factors::icp_point_to_plane::{IcpFactorError, IcpPointToPlaneFactor, PlaneCorrespondence};
+use rigcal_factors::icp_point_to_point::{IcpPointToPointFactor, PointCorrespondence};
+use rigcal_factors::point_cloud_map::PointCloudMap;
 use std::time::Instant;
 use thiserror::Error;
 

@@ -5,8 +5,8 @@
 use nalgebra::{DMatrix, Vector3};
 use rand::{rngs::StdRng, Rng, SeedableRng};
 use rigcal_engine::{SE3, SO3};
-use rigcal_factors::hand_eye_certify::{certify_hand_eye, solve_sdp, CertifyError, CertifyOptions};
-use rigcal_factors::hand_eye_closed_form::{solve_hand_eye, ClosedFormOptions, MotionPair};
+use rigcal_solvers::hand_eye_certify::{certify_hand_eye, solve_sdp, CertifyError, CertifyOptions};
+use rigcal_solvers::hand_eye_closed_form::{solve_hand_eye, ClosedFormOptions, MotionPair};
 
 fn truth() -> SE3 {
     SE3::new(SO3::exp(&Vector3::new(0.4, -1.2, 0.7)), Vector3::new(0.12, -0.34, 0.56))
