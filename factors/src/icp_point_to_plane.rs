@@ -171,7 +171,14 @@ impl IcpPointToPlaneFactor {
 
 #[typetag::serde]
 impl Factor for IcpPointToPlaneFactor {
-    rigcal_engine::impl_factor_core!();
+    // Keys and noise from the core; the kernel is the factor's own (applied per correspondence),
+    // so `robust_kernel` keeps its default `None`.
+    fn keys(&self) -> &[Key] {
+        self.core.keys()
+    }
+    fn noise_model(&self) -> &NoiseModel {
+        self.core.noise_model()
+    }
     fn residual_dim(&self) -> usize {
         self.correspondences.len()
     }

@@ -140,3 +140,58 @@ fn a_graph_with_every_factor_type_round_trips_through_json() {
         assert!(names.contains(&expected), "{expected} missing from {names:?}");
     }
 }
+
+/// The serialized layout of the factors: `keys`, `noise` and (only when set) `robust` at the top
+/// level next to the factor's own fields, as when every factor declared them itself; the ICP
+/// factors keep their per-correspondence `kernel`. A fixed-arity factor refuses another number
+/// of keys when read back.
+#[test]
+fn factor_fields_sit_at_the_top_level_of_the_json() {
+    use rigcal_engine::{Factor, RobustKernel};
+    use rigcal_factors::{IcpPointToPlaneFactor, ImuBiasRandomWalk, LidarBoardRangeFactor, PlaneCorrespondence};
+    let fields = |f: Box<dyn Factor>| -> Vec<String> {
+        let v = serde_json::to_value(&f).unwrap();
+        let mut names: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+        names.sort();
+        names
+    };
+    let names = |list: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = list.iter().map(|s| s.to_string()).collect();
+        v.sort();
+        v
+    };
+    let k = |i: u64| Key::symbol('x', i);
+    let between = BetweenSE3::new(k(0), k(1), SE3::identity(), NoiseModel::unit(6));
+    assert_eq!(fields(Box::new(between.clone())), names(&["type", "keys", "measured", "noise"]));
+    let robust = between.with_robust(RobustKernel::Huber(1.0));
+    assert_eq!(fields(Box::new(robust.clone())), names(&["type", "keys", "measured", "noise", "robust"]));
+    let bias = ImuBiasRandomWalk::new(k(0), k(1), 1e-3, 1e-4, 0.1).unwrap();
+    assert_eq!(fields(Box::new(bias)), names(&["type", "keys", "noise"]));
+    let camera = CameraModel::new(500.0, 500.0, 320.0, 240.0, Distortion::None).unwrap();
+    let reprojection = ReprojectionFactor::new(k(0), k(1), k(2), Vector2::new(1.0, 2.0), camera, NoiseModel::unit(2))
+        .unwrap()
+        .with_intrinsics(k(3));
+    assert_eq!(
+        fields(Box::new(reprojection)),
+        names(&["type", "keys", "measured", "camera", "has_intrinsics", "noise"])
+    );
+    let plane_points = [Vector3::new(1.0, 0.0, 2.0), Vector3::new(0.0, 1.0, 2.1), Vector3::new(1.0, 1.0, 2.05)];
+    let range = LidarBoardRangeFactor::new(k(0), k(1), &plane_points, 0.02).unwrap();
+    let v = serde_json::to_value(&(Box::new(range) as Box<dyn Factor>)).unwrap();
+    let mut board: Vec<String> = v["board"].as_object().unwrap().keys().cloned().collect();
+    board.sort();
+    assert_eq!(board, names(&["keys", "points", "noise"]));
+    let c = PlaneCorrespondence { point: Vector3::new(1.0, 2.0, 3.0), target: Vector3::zeros(), normal: Vector3::z() };
+    let icp = IcpPointToPlaneFactor::new(k(0), vec![c], 0.01).unwrap().with_robust(RobustKernel::Cauchy(1.0));
+    assert!(icp.robust_kernel().is_none());
+    assert_eq!(fields(Box::new(icp)), names(&["type", "keys", "correspondences", "sigma", "noise", "kernel"]));
+    // Two keys for a one-key prior: refused, as before.
+    let mut json =
+        serde_json::to_value(&(Box::new(PriorSE3::new(k(0), SE3::identity(), NoiseModel::unit(6))) as Box<dyn Factor>))
+            .unwrap();
+    json["keys"] = serde_json::to_value([k(0), k(1)]).unwrap();
+    assert!(serde_json::from_value::<Box<dyn Factor>>(json).is_err());
+    let back: Box<dyn Factor> =
+        serde_json::from_value(serde_json::to_value(&(Box::new(robust) as Box<dyn Factor>)).unwrap()).unwrap();
+    assert_eq!(back.robust_kernel(), Some(&RobustKernel::Huber(1.0)));
+}
