@@ -66,6 +66,37 @@ use std::collections::{HashMap, HashSet};
 /// [`marginalize`]).
 pub const DEFAULT_RELATIVE_TOLERANCE: f64 = 1e-10;
 
+/// The parts given to [`MarginalPrior::new`] do not make a prior.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum MarginalPriorError {
+    /// Not one linearization point per key.
+    #[error("{keys} keys but {points} linearization points")]
+    KeyCount {
+        /// Number of keys.
+        keys: usize,
+        /// Number of linearization points.
+        points: usize,
+    },
+    /// A key is listed twice.
+    #[error("variable {0} appears twice in the marginal prior")]
+    RepeatedKey(Key),
+    /// `S` or `e₀` has the wrong size.
+    #[error("square-root information is {rows}x{cols} and offset {offset}: expected k x {expected_cols} and k")]
+    Shape {
+        /// Rows of `S`.
+        rows: usize,
+        /// Columns of `S`.
+        cols: usize,
+        /// Length of `e₀`.
+        offset: usize,
+        /// `Σ dim` of the variables, the columns `S` must have.
+        expected_cols: usize,
+    },
+    /// `S`, `e₀` or a linearization point has a non-finite number.
+    #[error("the marginal prior has non-finite numbers")]
+    NonFinite,
+}
+
 /// A Gaussian prior on some variables, the result of eliminating others; see the module
 /// documentation. Residual `e(x) = S Δ(x) + e₀` with `Δ(x)` the local coordinates of the
 /// variables relative to their values `x̄` at marginalization, dimension = rank of the prior.
@@ -101,27 +132,27 @@ impl MarginalPrior {
         linearization_point: Vec<Box<dyn Variable>>,
         sqrt_information: DMatrix<f64>,
         offset: DVector<f64>,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, MarginalPriorError> {
         if keys.len() != linearization_point.len() {
-            return Err(format!("{} keys but {} linearization points", keys.len(), linearization_point.len()));
+            return Err(MarginalPriorError::KeyCount { keys: keys.len(), points: linearization_point.len() });
         }
         let mut seen = HashSet::new();
         if let Some(k) = keys.iter().find(|k| !seen.insert(**k)) {
-            return Err(format!("variable {k} appears twice in the marginal prior"));
+            return Err(MarginalPriorError::RepeatedKey(*k));
         }
         let n: usize = linearization_point.iter().map(|v| v.dim()).sum();
         if sqrt_information.ncols() != n || sqrt_information.nrows() != offset.len() {
-            return Err(format!(
-                "square-root information is {}x{} and offset {}: expected k x {n} and k",
-                sqrt_information.nrows(),
-                sqrt_information.ncols(),
-                offset.len()
-            ));
+            return Err(MarginalPriorError::Shape {
+                rows: sqrt_information.nrows(),
+                cols: sqrt_information.ncols(),
+                offset: offset.len(),
+                expected_cols: n,
+            });
         }
         if sqrt_information.iter().chain(offset.iter()).any(|x| !x.is_finite())
             || linearization_point.iter().any(|v| !v.is_finite())
         {
-            return Err("the marginal prior has non-finite numbers".into());
+            return Err(MarginalPriorError::NonFinite);
         }
         let noise = NoiseModel::unit(offset.len());
         Ok(Self { keys, linearization_point, sqrt_information, offset, noise })
@@ -461,7 +492,9 @@ pub fn marginalize_with(
             }
             let points: Vec<Box<dyn Variable>> =
                 remaining.iter().filter_map(|k| values.get_dyn(*k).map(|v| v.clone_box())).collect();
-            prior = Some(MarginalPrior::new(remaining.clone(), points, s, e0).map_err(EngineError::Linear)?);
+            prior = Some(
+                MarginalPrior::new(remaining.clone(), points, s, e0).map_err(|e| EngineError::Linear(e.to_string()))?,
+            );
         }
     }
     Ok(Marginalization { prior, factors, markov_blanket: remaining, eliminated_rank, eliminated_dim: nm })

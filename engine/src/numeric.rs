@@ -68,19 +68,66 @@ pub fn jacobians(
     Ok((analytic, numeric))
 }
 
+/// A factor failed [`check_jacobians`].
+#[derive(Debug, thiserror::Error)]
+pub enum JacobianCheckError {
+    /// The factor could not be evaluated.
+    #[error(transparent)]
+    Factor(#[from] FactorError),
+    /// Evaluating with and without Jacobians gave different residuals.
+    #[error("{factor}: residual differs with and without Jacobians: {without:?} vs {with:?}")]
+    ResidualDiffers {
+        /// The factor's type name.
+        factor: &'static str,
+        /// The residual evaluated without Jacobians.
+        without: Vec<f64>,
+        /// The residual evaluated with Jacobians.
+        with: Vec<f64>,
+    },
+    /// An analytic Jacobian entry is off its central-difference estimate.
+    #[error(
+        "{factor}: Jacobian entry ({row},{col}) analytic {analytic_entry:.9e} vs numeric {numeric_entry:.9e} (rel. error {relative_error:.3e} > {tol:.1e})\nanalytic:{analytic:.6}\nnumeric:{numeric:.6}"
+    )]
+    Mismatch {
+        /// The factor's type name.
+        factor: &'static str,
+        /// Row of the worst entry.
+        row: usize,
+        /// Column of the worst entry.
+        col: usize,
+        /// The worst entry of the analytic Jacobian.
+        analytic_entry: f64,
+        /// The same entry of the central-difference Jacobian.
+        numeric_entry: f64,
+        /// Its relative error `|J − J_num| / max(1, |J_num|)`.
+        relative_error: f64,
+        /// The tolerance it exceeds.
+        tol: f64,
+        /// The analytic Jacobian.
+        analytic: DMatrix<f64>,
+        /// The central-difference Jacobian.
+        numeric: DMatrix<f64>,
+    },
+}
+
 /// Checks a factor's analytic Jacobian against central differences; `Err` describes the
 /// worst entry if `|J − J_num| > tol · max(1, |J_num|)` anywhere, and also checks that
 /// evaluating with and without Jacobians gives the same residual.
-pub fn check_jacobians(factor: &dyn Factor, vars: &[&dyn Variable], h: f64, tol: f64) -> Result<(), String> {
-    let (a, n) = jacobians(factor, vars, h).map_err(|e| e.to_string())?;
+pub fn check_jacobians(
+    factor: &dyn Factor,
+    vars: &[&dyn Variable],
+    h: f64,
+    tol: f64,
+) -> Result<(), JacobianCheckError> {
+    let (a, n) = jacobians(factor, vars, h)?;
     let m = factor.residual_dim();
     let mut r1 = vec![0.0; m];
     let mut r2 = vec![0.0; m];
     let mut scratch = DMatrix::zeros(a.nrows(), a.ncols());
-    factor.evaluate(vars, &mut r1, None).map_err(|e| e.to_string())?;
-    factor.evaluate(vars, &mut r2, Some(scratch.as_view_mut())).map_err(|e| e.to_string())?;
+    factor.evaluate(vars, &mut r1, None)?;
+    factor.evaluate(vars, &mut r2, Some(scratch.as_view_mut()))?;
     if r1 != r2 {
-        return Err(format!("{}: residual differs with and without Jacobians: {r1:?} vs {r2:?}", factor.type_name()));
+        return Err(JacobianCheckError::ResidualDiffers { factor: factor.type_name(), without: r1, with: r2 });
     }
     let mut worst = (0.0, 0, 0);
     for r in 0..a.nrows() {
@@ -92,14 +139,18 @@ pub fn check_jacobians(factor: &dyn Factor, vars: &[&dyn Variable], h: f64, tol:
         }
     }
     if worst.0 > tol || !worst.0.is_finite() {
-        let (_, r, c) = worst;
-        return Err(format!(
-            "{}: Jacobian entry ({r},{c}) analytic {:.9e} vs numeric {:.9e} (rel. error {:.3e} > {tol:.1e})\nanalytic:{a:.6}\nnumeric:{n:.6}",
-            factor.type_name(),
-            a[(r, c)],
-            n[(r, c)],
-            worst.0
-        ));
+        let (relative_error, row, col) = worst;
+        return Err(JacobianCheckError::Mismatch {
+            factor: factor.type_name(),
+            row,
+            col,
+            analytic_entry: a[(row, col)],
+            numeric_entry: n[(row, col)],
+            relative_error,
+            tol,
+            analytic: a,
+            numeric: n,
+        });
     }
     Ok(())
 }

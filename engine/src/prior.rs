@@ -13,6 +13,21 @@ use crate::variable::Variable;
 use nalgebra::DMatrixViewMut;
 use serde::{Deserialize, Serialize};
 
+/// A [`VariablePrior`] could not be made.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum PriorError {
+    /// The noise model's dimension is not the variable's.
+    #[error("prior on {key}: noise has dimension {noise}, variable {variable}")]
+    DimensionMismatch {
+        /// The variable.
+        key: Key,
+        /// The noise model's dimension.
+        noise: usize,
+        /// The mean's (tangent) dimension.
+        variable: usize,
+    },
+}
+
 /// Prior `x ~ N(μ, Σ)` on the manifold of `x`.
 #[derive(Debug, Serialize, Deserialize)]
 pub struct VariablePrior {
@@ -23,9 +38,9 @@ pub struct VariablePrior {
 
 impl VariablePrior {
     /// A prior on `key` with mean `mean`; the noise dimension must equal `mean.dim()`.
-    pub fn new(key: Key, mean: Box<dyn Variable>, noise: NoiseModel) -> Result<Self, String> {
+    pub fn new(key: Key, mean: Box<dyn Variable>, noise: NoiseModel) -> Result<Self, PriorError> {
         if noise.dim() != mean.dim() {
-            return Err(format!("prior on {key}: noise has dimension {}, variable {}", noise.dim(), mean.dim()));
+            return Err(PriorError::DimensionMismatch { key, noise: noise.dim(), variable: mean.dim() });
         }
         Ok(Self { keys: [key], mean, noise })
     }

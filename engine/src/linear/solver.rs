@@ -34,17 +34,21 @@ pub enum LinearSolverKind {
     DenseSchur,
 }
 
+/// A linear solver name that is none of `auto`, `sparse_cholesky`, `sparse_schur`,
+/// `dense_schur` (the name as compared: lower case, `-` read as `_`).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("unknown linear solver '{0}': expected auto, sparse_cholesky, sparse_schur or dense_schur")]
+pub struct UnknownLinearSolver(pub String);
+
 impl std::str::FromStr for LinearSolverKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownLinearSolver;
+    fn from_str(s: &str) -> Result<Self, UnknownLinearSolver> {
         match s.to_ascii_lowercase().replace('-', "_").as_str() {
             "auto" => Ok(LinearSolverKind::Auto),
             "sparse_cholesky" | "cholesky" => Ok(LinearSolverKind::SparseCholesky),
             "sparse_schur" => Ok(LinearSolverKind::SparseSchur),
             "dense_schur" => Ok(LinearSolverKind::DenseSchur),
-            other => Err(format!(
-                "unknown linear solver '{other}': expected auto, sparse_cholesky, sparse_schur or dense_schur"
-            )),
+            other => Err(UnknownLinearSolver(other.to_string())),
         }
     }
 }

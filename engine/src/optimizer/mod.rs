@@ -49,14 +49,20 @@ pub enum SolverKind {
     Dogleg,
 }
 
+/// A minimizer name that is none of `lm` / `levenberg-marquardt`, `gn` / `gauss-newton`,
+/// `dogleg` / `dl` (the name as compared: lower case).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("unknown solver '{0}': expected lm, gn or dogleg")]
+pub struct UnknownSolver(pub String);
+
 impl std::str::FromStr for SolverKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownSolver;
+    fn from_str(s: &str) -> Result<Self, UnknownSolver> {
         match s.to_ascii_lowercase().as_str() {
             "lm" | "levenberg-marquardt" | "levenberg_marquardt" => Ok(SolverKind::LevenbergMarquardt),
             "gn" | "gauss-newton" | "gauss_newton" => Ok(SolverKind::GaussNewton),
             "dogleg" | "dl" => Ok(SolverKind::Dogleg),
-            other => Err(format!("unknown solver '{other}': expected lm, gn or dogleg")),
+            other => Err(UnknownSolver(other.to_string())),
         }
     }
 }
