@@ -16,8 +16,9 @@ const INDEX_BITS: u32 = 56;
 const INDEX_MASK: u64 = (1u64 << INDEX_BITS) - 1;
 
 impl Key {
-    /// A key made of a symbol character (`'x'`, `'l'`, ...) and an index below 2^56.
-    pub fn symbol(chr: char, index: u64) -> Key {
+    /// A key made of a symbol character (`'x'`, `'l'`, ...) and an index below 2^56 (a `const fn`,
+    /// so well-known keys can be constants).
+    pub const fn symbol(chr: char, index: u64) -> Key {
         debug_assert!(chr.is_ascii(), "key symbols are ASCII characters");
         Key(((chr as u64 & 0xff) << INDEX_BITS) | (index & INDEX_MASK))
     }

@@ -93,12 +93,17 @@ use rigcal_engine::{
 use rigcal_factors::directional_prior_se3::DirectionalPriorSE3;
 use rigcal_factors::{HandEyeFactor, HandEyeReference, MeasuredMotion, PoseSnippet, PriorSE3};
 
-/// Key of the extrinsic.
-pub const EXTRINSIC_KEY: Key = Key(0x78_0000_0000_0000);
-/// Key of the time offset.
-pub const TIME_OFFSET_KEY: Key = Key(0x64_0000_0000_0000);
+// The keys of the trajectory calibration's problems (refinement, fusion, joint, sliding
+// window), all `Key::symbol`s so that engine messages name them (`x0`, `d0`, `s2`, `c17`):
+// `x` the extrinsic, `d` the time offset `δ`, `s` the scale of a VO segment and `c` a camera
+// pose ([`super::trajectory_fusion::camera_pose_key`]). Distinct symbols: no two collide.
 
-/// Key of the scale of VO segment `k`.
+/// Key of the extrinsic (`x0`).
+pub const EXTRINSIC_KEY: Key = Key::symbol('x', 0);
+/// Key of the time offset (`d0`).
+pub const TIME_OFFSET_KEY: Key = Key::symbol('d', 0);
+
+/// Key of the scale of VO segment `k` (`s<k>`).
 pub fn scale_key(k: usize) -> Key {
     Key::symbol('s', k as u64)
 }
@@ -766,6 +771,22 @@ pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined,
 #[cfg(test)]
 mod tests {
     use super::integrated_autocorrelation_time;
+    use super::{scale_key, EXTRINSIC_KEY, TIME_OFFSET_KEY};
+    use crate::calibrate::trajectory_fusion::camera_pose_key;
+
+    #[test]
+    fn calibration_keys_are_named_and_distinct() {
+        assert_eq!(EXTRINSIC_KEY.to_string(), "x0");
+        assert_eq!(TIME_OFFSET_KEY.to_string(), "d0");
+        assert_eq!(scale_key(2).to_string(), "s2");
+        assert_eq!(camera_pose_key(17).to_string(), "c17");
+        let n = 1000;
+        let mut keys = vec![EXTRINSIC_KEY, TIME_OFFSET_KEY];
+        keys.extend((0..n).map(scale_key));
+        keys.extend((0..n).map(camera_pose_key));
+        let unique: std::collections::HashSet<_> = keys.iter().copied().collect();
+        assert_eq!(unique.len(), keys.len());
+    }
     use rand::{rngs::StdRng, Rng, SeedableRng};
 
     fn ar1(rho: f64, n: usize, seed: u64) -> Vec<f64> {
