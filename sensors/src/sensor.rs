@@ -166,6 +166,12 @@ pub trait Sensor: fmt::Debug + Send + Sync {
     fn trajectory_hints(&self) -> Result<TrajectoryHints, SensorError> {
         Ok(TrajectoryHints::default())
     }
+
+    /// The recording (bag) the sensor's data are read from, as its settings give it (relative
+    /// to the config's folder), if any (default: none).
+    fn bag(&self) -> Option<&Path> {
+        None
+    }
 }
 
 /// Checks that a setting is a finite value `> 0`.

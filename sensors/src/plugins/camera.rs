@@ -102,6 +102,10 @@ impl Sensor for Camera {
         SensorKind::Camera
     }
 
+    fn bag(&self) -> Option<&Path> {
+        self.trajectory.bag.as_deref()
+    }
+
     fn check(&self, field: &str) -> Result<(), SensorError> {
         self.trajectory.check(&format!("{field}.trajectory"))?;
         check_positive(&format!("{field}.initial_scale"), self.initial_scale)?;

@@ -62,6 +62,10 @@ impl Sensor for Imu {
         SensorKind::Imu
     }
 
+    fn bag(&self) -> Option<&Path> {
+        Some(&self.bag)
+    }
+
     fn check(&self, field: &str) -> Result<(), SensorError> {
         check_positive(&format!("{field}.gyro_noise_density"), self.gyro_noise_density)?;
         check_positive(&format!("{field}.accel_noise_density"), self.accel_noise_density)?;

@@ -108,6 +108,13 @@ impl Sensor for Lidar {
         SensorKind::Lidar
     }
 
+    fn bag(&self) -> Option<&Path> {
+        self.odometry
+            .as_ref()
+            .map(|o| o.bag.as_path())
+            .or_else(|| self.trajectory.as_ref().and_then(|t| t.bag.as_deref()))
+    }
+
     fn check(&self, field: &str) -> Result<(), SensorError> {
         match (&self.trajectory, &self.odometry) {
             (Some(t), None) => t.check(&format!("{field}.trajectory"))?,

@@ -40,6 +40,10 @@ impl Sensor for PoseSource {
         SensorKind::PoseSource
     }
 
+    fn bag(&self) -> Option<&Path> {
+        self.trajectory.bag.as_deref()
+    }
+
     fn check(&self, field: &str) -> Result<(), SensorError> {
         self.trajectory.check(&format!("{field}.trajectory"))?;
         self.noise.check(&format!("{field}.noise"))
