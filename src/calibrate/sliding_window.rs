@@ -378,8 +378,8 @@ pub fn sliding_window_calibration(
     options: &SlidingWindowOptions,
 ) -> Result<Vec<WindowUpdate>, SlidingWindowError> {
     check_options(options)?;
-    check_trajectory("LiDAR", lidar).map_err(SlidingWindowError::Input)?;
-    check_trajectory("camera", camera).map_err(SlidingWindowError::Input)?;
+    check_trajectory("LiDAR", lidar).map_err(|e| SlidingWindowError::Input(e.to_string()))?;
+    check_trajectory("camera", camera).map_err(|e| SlidingWindowError::Input(e.to_string()))?;
     if segments.len() != camera.poses.len() {
         return Err(SlidingWindowError::Input(format!(
             "{} segment ids for {} camera poses: expected one per pose",

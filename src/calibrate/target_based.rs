@@ -52,6 +52,20 @@ use rigcal_sensors::factors::lidar_board_range::LidarBoardRangeFactor;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+/// Why a board view is not used ([`ViewOutcome::skipped`] holds its message).
+#[derive(Debug, Error)]
+enum ViewSkip {
+    /// The checkerboard was not found in the image.
+    #[error("image: {0}")]
+    Image(rigcal_sensors::checkerboard_detection::CheckerboardError),
+    /// The board pose could not be solved from the corners.
+    #[error("PnP: {0}")]
+    Pnp(rigcal_sensors::factors::board_pnp::BoardError),
+    /// The board was not found in the LiDAR points.
+    #[error("LiDAR: {0}")]
+    Lidar(rigcal_sensors::board_segmentation::SegmentationError),
+}
+
 /// Settings of a target-based run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -234,14 +248,13 @@ pub fn calibrate_target_based(
             plane_distance_m: Vec::new(),
             camera_board: None,
         };
-        let step = (|| -> Result<Usable, String> {
-            let det = detect_checkerboard(v.image, v.width, v.height, rows, cols).map_err(|e| format!("image: {e}"))?;
+        let step = (|| -> Result<Usable, ViewSkip> {
+            let det = detect_checkerboard(v.image, v.width, v.height, rows, cols).map_err(ViewSkip::Image)?;
             out.corners = det.corners.iter().map(|c| [c.x, c.y]).collect();
-            let pose = solve_board_pose(target, &det.corners, camera, settings.pixel_sigma)
-                .map_err(|e| format!("PnP: {e}"))?;
+            let pose = solve_board_pose(target, &det.corners, camera, settings.pixel_sigma).map_err(ViewSkip::Pnp)?;
             out.pnp_rms_px = pose.rms_px;
             let seg = segment_board(v.points, outline_m.0, outline_m.1, v.roi.as_ref(), &settings.segmentation)
-                .map_err(|e| format!("LiDAR: {e}"))?;
+                .map_err(ViewSkip::Lidar)?;
             out.board_points = seg.indices.len();
             Ok(Usable {
                 index,
@@ -254,7 +267,7 @@ pub fn calibrate_target_based(
         })();
         match step {
             Ok(u) => usable.push(u),
-            Err(why) => out.skipped = Some(why),
+            Err(why) => out.skipped = Some(why.to_string()),
         }
         outcomes.push(out);
     }

@@ -1,4 +1,4 @@
-//! A `[[calibrate]]` pair with `method = "target"`: the checkerboard session's views read from a
+//! A `[[calibrate]]` pair with `method = "target"`: the board views read from a
 //! recording ([`crate::config::board`] says which image + LiDAR frames make a view), solved by
 //! [`super::target_based`], compared with the truth, and turned into the same
 //! `calibration.json` entry as a trajectory pair.
@@ -212,7 +212,18 @@ pub struct TargetPairResult {
     pub truth: Option<(PathBuf, SE3, CalibrationError)>,
     /// The projection overlay of a used view through the estimate: (view, PNG, points
     /// projected / visible), or why there is none.
-    pub overlay: Result<TargetOverlay, String>,
+    pub overlay: Result<TargetOverlay, NoOverlay>,
+}
+
+/// Why a target pair has no projection overlay.
+#[derive(Clone, Debug, thiserror::Error)]
+pub enum NoOverlay {
+    /// Every view was skipped.
+    #[error("no used view")]
+    NoUsedView,
+    /// The overlay could not be drawn or encoded.
+    #[error(transparent)]
+    Render(std::sync::Arc<crate::visualize::VisualizeError>),
 }
 
 /// A board view's projection overlay: (view index, PNG bytes, (points projected, visible)).
@@ -288,14 +299,10 @@ pub fn run_target_pair(
         Some(o) => {
             let v = &views[o.index];
             render_overlay(&v.image, &v.points, &result.lidar_camera, &camera, &OverlayOptions::default())
-                .map_err(|e| e.to_string())
-                .and_then(|ov| {
-                    encode_png(&ov.image)
-                        .map(|png| (o.index, png, (ov.projected, ov.visible)))
-                        .map_err(|e| e.to_string())
-                })
+                .and_then(|ov| encode_png(&ov.image).map(|png| (o.index, png, (ov.projected, ov.visible))))
+                .map_err(|e| NoOverlay::Render(e.into()))
         }
-        None => Err("no used view".into()),
+        None => Err(NoOverlay::NoUsedView),
     };
     let truth = truth.map(|(path, x)| {
         let e = CalibrationError::between(&x, &result.lidar_camera);

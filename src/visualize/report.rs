@@ -12,10 +12,12 @@
 //! (the config as rigcal read it).
 
 use super::plots::Figure;
+use super::recording::RecordingError;
 use crate::calibrate::pipeline::PipelineResult;
 use crate::calibrate::truth_check::TruthComparison;
 use nalgebra::Rotation3;
 use std::fmt::Write as _;
+use std::sync::Arc;
 
 /// The validation frame's numbers and file names, as the report shows them.
 #[derive(Clone, Debug, PartialEq)]
@@ -42,6 +44,24 @@ pub struct ValidationSummary {
     pub overlay_png: Vec<u8>,
 }
 
+/// Why a pair's report has no validation frame.
+#[derive(Clone, Debug, thiserror::Error)]
+pub enum NoValidationFrame {
+    /// The pair's sensors read no recording.
+    #[error("the sensors are not read from a recording (bag) with images and scans")]
+    NoRecording,
+    /// No recording has a usable frame: why, per recording.
+    #[error("{}", join(.0))]
+    Unusable(Vec<Arc<RecordingError>>),
+    /// The frame could not be drawn or scored.
+    #[error(transparent)]
+    Frame(Arc<RecordingError>),
+}
+
+fn join(errors: &[Arc<RecordingError>]) -> String {
+    errors.iter().map(|e| e.to_string()).collect::<Vec<_>>().join("; ")
+}
+
 /// One pair's section of the report.
 #[derive(Clone, Debug)]
 pub struct ReportSection<'a> {
@@ -56,7 +76,7 @@ pub struct ReportSection<'a> {
     /// The plots, with the file stem of their PNG / SVG files.
     pub figures: Vec<(String, Figure)>,
     /// The validation frame, or why there is none.
-    pub validation: Result<ValidationSummary, String>,
+    pub validation: Result<ValidationSummary, NoValidationFrame>,
     /// Problems drawing the section (a plot that failed).
     pub notes: Vec<String>,
 }
@@ -310,7 +330,7 @@ impl Report<'_> {
                     );
                 }
                 Err(why) => {
-                    let _ = writeln!(s, "<p>no validation frame: {}</p>", escape(why));
+                    let _ = writeln!(s, "<p>no validation frame: {}</p>", escape(&why.to_string()));
                 }
             }
         }

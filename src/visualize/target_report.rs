@@ -299,7 +299,7 @@ pub fn html(s: &mut String, sections: &[TargetSection<'_>], comparisons: &[Compa
                 );
             }
             Err(why) => {
-                let _ = writeln!(s, "<p>no overlay: {}</p>", escape(why));
+                let _ = writeln!(s, "<p>no overlay: {}</p>", escape(&why.to_string()));
             }
         }
     }

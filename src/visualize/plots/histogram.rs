@@ -2,7 +2,7 @@
 //! pairs (RANSAC or χ²) red stacked on top; the last bin holds everything beyond the 99th
 //! percentile of the kept pairs.
 
-use super::{colors, err, Plot, FONT};
+use super::{colors, err, DrawError, Plot, FONT};
 use crate::calibrate::pipeline::PairResidual;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -63,7 +63,7 @@ impl HistogramPlot {
     }
 }
 
-fn panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, h: &Histogram, x_desc: &str) -> Result<(), String> {
+fn panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, h: &Histogram, x_desc: &str) -> Result<(), DrawError> {
     let top = h.kept.iter().zip(&h.rejected).map(|(a, b)| a + b).max().unwrap_or(1).max(1);
     let x1 = h.width * BINS as f64;
     let mut chart = ChartBuilder::on(area)
@@ -114,7 +114,7 @@ impl Plot for HistogramPlot {
         (1000, 420)
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), DrawError> {
         let root = root.titled("residual histograms", (FONT, 18)).map_err(err)?;
         let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
         panel(&left, &self.rotation, "rotation residual (deg)")?;

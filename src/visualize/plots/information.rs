@@ -3,7 +3,7 @@
 //! (`observability_threshold` × the block's largest): bars under the line, red, are weak
 //! directions, held and reported.
 
-use super::{colors, err, Plot, FONT};
+use super::{colors, err, DrawError, Plot, FONT};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -27,7 +27,7 @@ fn panel<DB: DrawingBackend>(
     weak: usize,
     y_desc: &str,
     colour: RGBColor,
-) -> Result<(), String> {
+) -> Result<(), DrawError> {
     let mut sorted: Vec<f64> = values.iter().map(|v| v.max(1e-300)).collect();
     sorted.sort_by(f64::total_cmp);
     let max = sorted.last().copied().unwrap_or(1.0).max(1e-300);
@@ -99,7 +99,7 @@ impl Plot for InformationPlot {
         (900, 400)
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), DrawError> {
         let root = root.titled("observability: information eigenvalues", (FONT, 18)).map_err(err)?;
         let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
         panel(&left, &self.rotation, self.threshold, self.weak.0, "rotation (rad⁻²)", colors::BLUE)?;

@@ -78,12 +78,17 @@ pub trait Plot {
         (900, 480)
     }
     /// Draws onto `root`.
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>;
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), DrawError>;
 }
 
-/// Maps a plotters error to a message.
-pub(crate) fn err<E: std::fmt::Display>(e: E) -> String {
-    e.to_string()
+/// Drawing onto a backend failed: the plotters error's message.
+#[derive(Clone, Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct DrawError(pub String);
+
+/// Maps a plotters error to a [`DrawError`].
+pub(crate) fn err<E: std::fmt::Display>(e: E) -> DrawError {
+    DrawError(e.to_string())
 }
 
 /// Registers the embedded DejaVu Sans as [`FONT`] (once; later calls do nothing).
@@ -116,9 +121,9 @@ pub fn render_svg(plot: &impl Plot) -> Result<String, PlotError> {
     {
         let root = SVGBackend::with_string(&mut s, plot.size()).into_drawing_area();
         let e = |message: String| PlotError { plot: plot.name(), message };
-        root.fill(&WHITE).map_err(|x| e(err(x)))?;
-        plot.draw(&root).map_err(e)?;
-        root.present().map_err(|x| PlotError { plot: plot.name(), message: err(x) })?;
+        root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
+        plot.draw(&root).map_err(|x| e(x.0))?;
+        root.present().map_err(|x| PlotError { plot: plot.name(), message: x.to_string() })?;
     }
     Ok(s)
 }
@@ -131,9 +136,9 @@ pub fn render_png(plot: &impl Plot) -> Result<Vec<u8>, PlotError> {
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
         let e = |message: String| PlotError { plot: plot.name(), message };
-        root.fill(&WHITE).map_err(|x| e(err(x)))?;
-        plot.draw(&root).map_err(e)?;
-        root.present().map_err(|x| PlotError { plot: plot.name(), message: err(x) })?;
+        root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
+        plot.draw(&root).map_err(|x| e(x.0))?;
+        root.present().map_err(|x| PlotError { plot: plot.name(), message: x.to_string() })?;
     }
     let image = RgbImage::from_raw(w, h, buf)
         .ok_or_else(|| PlotError { plot: plot.name(), message: "bitmap buffer size".into() })?;

@@ -2,7 +2,7 @@
 //! millimetres), one marker per pair at its mid time: kept pairs blue, pairs RANSAC rejected
 //! red, pairs the χ² test of the refinement rejected purple.
 
-use super::{colors, err, padded_range, Plot, FONT};
+use super::{colors, err, padded_range, DrawError, Plot, FONT};
 use crate::calibrate::pipeline::PairResidual;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -40,7 +40,7 @@ impl ResidualTimePlot {
         area: &DrawingArea<DB, Shift>,
         y_desc: &str,
         value: fn(&PairResidual) -> f64,
-    ) -> Result<(), String> {
+    ) -> Result<(), DrawError> {
         let mid = |p: &PairResidual| 0.5 * (p.t_start + p.t_end) - self.t0;
         let (x0, x1) = padded_range(self.pairs.iter().map(mid), 0.02);
         let (_, y1) = padded_range(self.pairs.iter().map(value).chain([0.0]), 0.08);
@@ -96,7 +96,7 @@ impl Plot for ResidualTimePlot {
         (1000, 560)
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), DrawError> {
         let root = root.titled("hand-eye residuals per motion pair", (FONT, 18)).map_err(err)?;
         let (top, bottom) = root.split_vertically(root.dim_in_pixel().1 / 2);
         self.panel(&top, "rotation (deg)", |p| p.rotation_deg)?;

@@ -2,7 +2,7 @@
 //! axes of the right perturbation `[ω; v]`), with the per-axis error against the truth as green
 //! markers when the recording has one: a sound estimate has its errors inside the bars.
 
-use super::{colors, err, Plot, FONT};
+use super::{colors, err, DrawError, Plot, FONT};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -24,7 +24,7 @@ fn panel<DB: DrawingBackend>(
     names: [&str; 3],
     y_desc: &str,
     colour: RGBColor,
-) -> Result<(), String> {
+) -> Result<(), DrawError> {
     let top = bars.iter().chain(error.into_iter().flatten()).copied().filter(|v| v.is_finite()).fold(0.0, f64::max);
     let top = if top > 0.0 { top * 1.15 } else { 1.0 };
     let mut chart = ChartBuilder::on(area)
@@ -93,7 +93,7 @@ impl Plot for SigmaPlot {
         (900, 400)
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), DrawError> {
         let root = root.titled("extrinsic uncertainty (3σ per axis)", (FONT, 18)).map_err(err)?;
         let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
         let e = self.truth_error.as_ref();

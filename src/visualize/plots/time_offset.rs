@@ -1,7 +1,7 @@
 //! The angular-speed cross-correlation curve of the first time offset, with its peak and the
 //! final estimate (and its 3σ band, when estimated in the graph).
 
-use super::{colors, err, padded_range, Plot, FONT};
+use super::{colors, err, padded_range, DrawError, Plot, FONT};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -41,7 +41,7 @@ impl Plot for TimeOffsetPlot {
         (900, 420)
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), DrawError> {
         let ms: Vec<(f64, f64)> = self.curve.iter().map(|(d, c)| (d * 1e3, *c)).collect();
         let (x0, x1) = padded_range(ms.iter().map(|p| p.0).chain([self.estimate_s * 1e3]), 0.02);
         let (y0, y1) = padded_range(ms.iter().map(|p| p.1), 0.08);

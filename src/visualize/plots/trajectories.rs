@@ -9,7 +9,7 @@
 //! The plotted "after" points are the positions of `T_w_l'`, the LiDAR positions the camera
 //! motion implies; with a right calibration they fall on the LiDAR's own (VO drift aside).
 
-use super::{colors, err, padded_range, Plot, FONT};
+use super::{colors, err, padded_range, DrawError, Plot, FONT};
 use crate::calibrate::pipeline::PipelineResult;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -88,7 +88,7 @@ fn panel<DB: DrawingBackend>(
     lidar: &[(f64, f64)],
     camera: &[(f64, f64)],
     camera_label: &str,
-) -> Result<(), String> {
+) -> Result<(), DrawError> {
     let (x0, x1) = padded_range(lidar.iter().chain(camera).map(|p| p.0), 0.05);
     let (y0, y1) = padded_range(lidar.iter().chain(camera).map(|p| p.1), 0.05);
     // Equal axis scales: widen the shorter span.
@@ -144,7 +144,7 @@ impl Plot for TrajectoryPlot {
         (1000, 500)
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), DrawError> {
         let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
         panel(&left, "before alignment", &self.lidar, &self.camera_before, "camera (as given, camera units)")?;
         panel(&right, "after alignment", &self.lidar, &self.camera_after, "camera · scale · extrinsic")?;
