@@ -1,29 +1,82 @@
-//! `rigcal handeye` (the trajectory calibration from two files) and `rigcal calibrate` (from a
-//! TOML config), with progress and a summary.
+//! `rigcal handeye`: the trajectory calibration from two files, with progress and a summary.
 
 use super::InputError;
 use indicatif::{ProgressBar, ProgressStyle};
-use rigcal::calibrate::pipeline::{calibrate_trajectories, Mode, PipelineError, PipelineSettings, TimeOffsetMode};
+use rigcal::calibrate::pipeline::{calibrate_trajectories, Mode, PipelineSettings, TimeOffsetMode};
 use rigcal::calibration_output::{write_files_atomically, CalibrationOutput};
 use rigcal_sensors::trajectory::{read_trajectory, TrajectoryFormat};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// The command's arguments.
+#[derive(Clone, Debug, clap::Args)]
 pub struct Args {
+    /// LiDAR (LiDAR-inertial odometry) trajectory `T_world_lidar`, metric.
+    #[arg(long)]
     pub lidar: PathBuf,
+    /// Camera (visual SLAM / VO) trajectory `T_c0_camera`.
+    #[arg(long)]
     pub camera: PathBuf,
+    /// Format of both files (default: detected from the extension and content).
+    #[arg(long)]
     pub format: Option<TrajectoryFormat>,
+    /// The camera trajectory is metric (stereo, RGB-D, VIO): the scale is not estimated.
+    #[arg(long)]
     pub camera_metric: bool,
-    pub time_offset: String,
+    /// `auto` (cross-correlation, then estimated), `none` (synchronized: 0) or a known
+    /// offset in seconds (`t_lidar = t_camera + offset`).
+    #[arg(long, default_value = "auto", allow_hyphen_values = true)]
+    pub time_offset: TimeOffset,
+    /// Half-width of the automatic time-offset search, seconds.
+    #[arg(long, default_value_t = 0.2)]
     pub time_offset_range: f64,
-    pub mode: String,
+    /// two-stage (camera trajectory with the LiDAR prior, then AX=XB; the paper), joint, or
+    /// sliding-window (the joint problem online over a window, old poses marginalized).
+    #[arg(long, default_value = "two-stage", hide_possible_values = true)]
+    pub mode: Mode,
+    /// Parent / child frame names written to the output.
+    #[arg(long, default_value = "lidar")]
     pub lidar_frame: String,
+    /// See `--lidar-frame`.
+    #[arg(long, default_value = "camera")]
     pub camera_frame: String,
+    /// The result file (written atomically: nothing is left on failure).
+    #[arg(long, default_value = "calibration.json")]
     pub out: PathBuf,
 }
 
-fn input(message: String) -> anyhow::Error {
+/// `--time-offset`: `auto`, `none` or a number of seconds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TimeOffset {
+    /// Found by cross-correlation within `--time-offset-range`, then estimated.
+    Auto,
+    /// Synchronized sensors: 0, held.
+    None,
+    /// A known offset, seconds, held.
+    Seconds(f64),
+}
+
+/// A `--time-offset` value that is neither `auto`, `none` nor a finite number.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("expected auto, none or a number of seconds, got `{0}`")]
+pub struct BadTimeOffset(String);
+
+impl std::str::FromStr for TimeOffset {
+    type Err = BadTimeOffset;
+    fn from_str(s: &str) -> Result<Self, BadTimeOffset> {
+        match s {
+            "auto" => Ok(TimeOffset::Auto),
+            "none" => Ok(TimeOffset::None),
+            s => match s.parse::<f64>() {
+                Ok(v) if v.is_finite() => Ok(TimeOffset::Seconds(v)),
+                _ => Err(BadTimeOffset(s.to_string())),
+            },
+        }
+    }
+}
+
+/// An input error (exit code 2) with `message`.
+pub(crate) fn input(message: String) -> anyhow::Error {
     anyhow::Error::new(InputError(message.into()))
 }
 
@@ -63,9 +116,10 @@ pub(crate) fn check_output_folder(folder: &Path) -> anyhow::Result<()> {
     }
 }
 
+/// Runs the command.
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let time_offset = match a.time_offset.as_str() {
-        "auto" => {
+    let time_offset = match a.time_offset {
+        TimeOffset::Auto => {
             if !(a.time_offset_range.is_finite() && a.time_offset_range > 0.0) {
                 return Err(input(format!(
                     "--time-offset-range must be a positive number of seconds, got {}",
@@ -74,18 +128,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             }
             TimeOffsetMode::Auto { center_s: 0.0, range_s: a.time_offset_range }
         }
-        "none" => TimeOffsetMode::Fixed(0.0),
-        s => match s.parse::<f64>() {
-            Ok(v) if v.is_finite() => TimeOffsetMode::Fixed(v),
-            _ => return Err(input(format!("--time-offset: expected auto, none or a number of seconds, got `{s}`"))),
-        },
+        TimeOffset::None => TimeOffsetMode::Fixed(0.0),
+        TimeOffset::Seconds(v) => TimeOffsetMode::Fixed(v),
     };
-    let mode = match a.mode.as_str() {
-        "two-stage" => Mode::TwoStage,
-        "joint" => Mode::Joint,
-        "sliding-window" => Mode::SlidingWindow,
-        m => return Err(input(format!("--mode: expected two-stage, joint or sliding-window, got `{m}`"))),
-    };
+    let mode = a.mode;
     let folder = match a.out.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
@@ -111,12 +157,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     bar.enable_steady_tick(Duration::from_millis(120));
     let result = calibrate_trajectories(&lidar, &camera, &settings, &mut |stage| bar.set_message(stage.label()));
     bar.finish_and_clear();
-    let result = result.map_err(|e| match e {
-        PipelineError::Input(_)
-        | PipelineError::Degenerate(_)
-        | PipelineError::TimeOffset(_)
-        | PipelineError::Association(_) => input(format!("{} + {}: {e}", a.lidar.display(), a.camera.display())),
-        e => anyhow::Error::new(e).context("calibration failed"),
+    let result = result.map_err(|e| {
+        if e.is_input_error() {
+            input(format!("{} + {}: {e}", a.lidar.display(), a.camera.display()))
+        } else {
+            anyhow::Error::new(e).context("calibration failed")
+        }
     })?;
     let output = CalibrationOutput::new(vec![result.to_output(&a.lidar_frame, &a.camera_frame)])?;
     write_files_atomically(&folder, &[(name, output.to_json()?.into_bytes())])
@@ -124,53 +170,5 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 
     print!("{}", rigcal::calibrate::config_run::summary(&a.lidar_frame, &a.camera_frame, &result));
     println!("wrote {}", a.out.display());
-    Ok(())
-}
-
-/// `rigcal calibrate CONFIG [--out DIR]`.
-pub fn run_config_command(config: &std::path::Path, out: Option<PathBuf>) -> anyhow::Result<()> {
-    let loaded = rigcal::config::load_config(config).map_err(|e| anyhow::Error::new(InputError(Box::new(e))))?;
-    let folder = out.unwrap_or_else(|| loaded.output_folder());
-    check_output_folder(&folder)?;
-    let bar = ProgressBar::new_spinner();
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed}] {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_spinner()),
-    );
-    bar.enable_steady_tick(Duration::from_millis(120));
-    let run = rigcal::calibrate::config_run::run_config_with_loading(
-        &loaded,
-        &mut |sensor, p| {
-            let total = p.total.map(|t| format!("/{t}")).unwrap_or_default();
-            bar.set_message(format!("{sensor}: {} {}{total} frames", p.what, p.done));
-        },
-        &mut |pair, stage| bar.set_message(format!("{pair}: {}", stage.label())),
-    );
-    bar.finish_and_clear();
-    let run = run.map_err(|e| {
-        if e.is_input_error() {
-            anyhow::Error::new(InputError(Box::new(e)))
-        } else {
-            anyhow::Error::new(e).context("calibration failed")
-        }
-    })?;
-    let written = run
-        .write(&loaded, &folder)
-        .map_err(|e| input(format!("output folder {}: writing the results: {e}", folder.display())))?;
-    for p in &run.pairs {
-        print!("{}", rigcal::calibrate::config_run::summary(&p.reference, &p.target, &p.result));
-        if let Some(t) = &p.truth {
-            print!("{}", t.summary());
-        }
-    }
-    for t in &run.targets {
-        print!("{}", t.summary());
-    }
-    for c in run.comparisons() {
-        print!("{}", c.text());
-    }
-    for w in &written {
-        println!("wrote {}", w.display());
-    }
     Ok(())
 }

@@ -23,23 +23,44 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// The command's arguments.
+#[derive(Clone, Debug, clap::Args)]
 pub struct Args {
-    /// KITTI object folder (with velodyne/, calib/, image_2/).
+    /// KITTI object folder (velodyne/, calib/, image_2/).
+    #[arg(long, conflicts_with = "config", required_unless_present = "config")]
     pub kitti: Option<PathBuf>,
-    /// A rigcal calibration config (instead of `kitti`).
+    /// A rigcal calibration config (its first pair; the sensors' bag has the images and
+    /// scans).
+    #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Frame number (KITTI) or image index (recording).
+    /// Frame number: KITTI NNNNNN, or the image index in the recording.
+    #[arg(long)]
     pub frame: usize,
-    /// `calibrated` or `truth` (with `config`).
-    pub extrinsic: String,
-    /// The calibration.json to use (with `config`).
+    /// With --config: `calibrated` (calibration.json from --calibration or the config's
+    /// output folder) or `truth` (the pair's truth file).
+    #[arg(long, default_value = "calibrated", hide_possible_values = true)]
+    pub extrinsic: Extrinsic,
+    /// With --config --extrinsic calibrated: the calibration.json to use.
+    #[arg(long)]
     pub calibration: Option<PathBuf>,
-    /// Rotation perturbation, degrees, about the camera axis `(1, 1, 1)/√3`.
+    /// Rotation perturbation, degrees.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub perturb_deg: f64,
-    /// Translation perturbation, metres, along the camera axis `(1, 1, 1)/√3`.
+    /// Translation perturbation, metres.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub perturb_m: f64,
-    /// Output folder.
+    /// Output folder (required with --kitti; with --config the default is the config's
+    /// output folder + /overlay).
+    #[arg(long)]
     pub out: Option<PathBuf>,
+}
+
+/// `--extrinsic`: which `T_lidar_camera` a recording's frame is drawn with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Extrinsic {
+    /// The calibration (`calibration.json` of `--calibration` or the config's output folder).
+    Calibrated,
+    /// The pair's truth file.
+    Truth,
 }
 
 /// `T_lidar_camera · Exp([ω; v])` with `ω`, `v` along `(1, 1, 1)/√3` of lengths `deg`
@@ -106,8 +127,8 @@ fn run_recording(config: &Path, args: &Args) -> anyhow::Result<()> {
     let lidar = data
         .trajectory
         .ok_or_else(|| invalid(format!("sensor `{}` has no trajectory to move the scan with", pair.reference)))?;
-    let (x, delta, what) = match args.extrinsic.as_str() {
-        "truth" => {
+    let (x, delta, what) = match args.extrinsic {
+        Extrinsic::Truth => {
             let file = pair
                 .truth
                 .as_ref()
@@ -117,12 +138,11 @@ fn run_recording(config: &Path, args: &Args) -> anyhow::Result<()> {
             let x = t.lidar_camera.to_se3("T_lidar_camera").map_err(|e| invalid(e.to_string()))?;
             (x, t.time_offset_s, format!("the truth ({})", path.display()))
         }
-        "calibrated" => {
+        Extrinsic::Calibrated => {
             let path = args.calibration.clone().unwrap_or_else(|| loaded.output_folder().join("calibration.json"));
             let (x, d) = read_calibration(&path, &pair.reference, &pair.target)?;
             (x, d, format!("the calibration ({})", path.display()))
         }
-        other => return Err(invalid(format!("--extrinsic must be `calibrated` or `truth`, got `{other}`"))),
     };
     let mut bags = Vec::new();
     for name in [&pair.target, &pair.reference] {

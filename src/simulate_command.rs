@@ -5,13 +5,30 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rigcal::simulate::{load_simulation_config, run_simulation, SimulateError};
 use std::path::{Path, PathBuf};
 
+/// The command's arguments.
+#[derive(Clone, Debug, clap::Args)]
+pub struct Args {
+    /// The simulation config.
+    pub config: PathBuf,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Override the config's seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Override the config's duration (seconds).
+    #[arg(long)]
+    pub duration: Option<f64>,
+}
+
 /// Runs the command; `seed` and `duration` override the config's.
-pub fn run_simulate_command(config: &Path, out: &Path, seed: Option<u64>, duration: Option<f64>) -> anyhow::Result<()> {
-    let mut cfg = load_simulation_config(config).map_err(|e| anyhow::Error::new(InputError(Box::new(e))))?;
-    if let Some(s) = seed {
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let out: &Path = &args.out;
+    let mut cfg = load_simulation_config(&args.config).map_err(|e| anyhow::Error::new(InputError(Box::new(e))))?;
+    if let Some(s) = args.seed {
         cfg.seed = s;
     }
-    if let Some(d) = duration {
+    if let Some(d) = args.duration {
         cfg.duration_s = d;
     }
     let bar = ProgressBar::new(1000);

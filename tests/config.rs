@@ -1,7 +1,8 @@
 //! The TOML config: every example in `configs/` parses and its sensors load their data; every
 //! kind of mistake is an error naming the file, the line and the key.
 
-use rigcal::config::{load_config, parse_config, ConfigError, SolveMode};
+use rigcal::calibrate::pipeline::Mode;
+use rigcal::config::{load_config, parse_config, ConfigError};
 use std::path::{Path, PathBuf};
 
 fn configs_dir() -> PathBuf {
@@ -46,7 +47,7 @@ fn every_example_config_parses_and_loads_its_data() {
 #[test]
 fn camera_contributes_pose_variables_vo_factors_and_a_scale() {
     let loaded = load_config(&configs_dir().join("tum_fr2_desk_monocular_joint.toml")).unwrap();
-    assert_eq!(loaded.config.solve.mode, SolveMode::Joint);
+    assert_eq!(loaded.config.solve.mode, Mode::Joint);
     let camera = loaded.config.sensor("rgb").unwrap();
     let data = camera.load(&loaded.base_dir).unwrap();
     let n = data.trajectory.as_ref().unwrap().len();
@@ -110,6 +111,30 @@ fn the_good_config_parses() {
     let c = parse_config(GOOD, Path::new("test.toml")).unwrap();
     assert_eq!(c.sensors.len(), 2);
     assert_eq!(c.calibrate[0].target, "cam");
+}
+
+#[test]
+fn solver_algorithm_keeps_its_config_names() {
+    use rigcal::engine::SolverKind;
+    for (name, kind) in [
+        ("levenberg-marquardt", SolverKind::LevenbergMarquardt),
+        ("gauss-newton", SolverKind::GaussNewton),
+        ("dogleg", SolverKind::Dogleg),
+    ] {
+        let text = GOOD.replacen(
+            "mode = \"two-stage\"",
+            &format!("mode = \"two-stage\"\noptimizer = {{ algorithm = \"{name}\" }}"),
+            1,
+        );
+        let c = parse_config(&text, Path::new("test.toml")).unwrap();
+        assert_eq!(c.solve.optimizer.algorithm, kind);
+        let written = toml::to_string(&c.solve).unwrap();
+        assert!(written.contains(&format!("algorithm = \"{name}\"")), "{written}");
+    }
+    let (_, key, msg) =
+        error_of("mode = \"two-stage\"", "mode = \"two-stage\"\noptimizer = { algorithm = \"lm\" }");
+    assert_eq!(key, "solve.optimizer.algorithm");
+    assert!(msg.contains("`levenberg-marquardt`, `gauss-newton`, `dogleg`"), "{msg}");
 }
 
 #[test]

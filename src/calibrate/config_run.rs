@@ -9,22 +9,21 @@
 //! config's solve settings (mode, robust kernel, observability threshold, optimizer) and the
 //! pair's initial value, prior and time-offset settings are applied.
 
-use super::pipeline::{
-    calibrate_trajectories, Mode, PipelineError, PipelineResult, PipelineSettings, Stage, TimeOffsetMode,
-};
+use super::pipeline::{calibrate_trajectories, PipelineError, PipelineResult, PipelineSettings, Stage, TimeOffsetMode};
 use super::target_run::{run_target_pair, TargetPairResult, TargetRunError};
 use super::truth_check::{compare_with_truth, load_truth, TruthComparison};
 use crate::calibration_output::{write_files_atomically, CalibrationOutput, OutputError};
-use crate::config::{Algorithm, KernelKind, LoadedConfig, Method, SolveMode};
+use crate::config::{KernelKind, LoadedConfig, Method};
 use crate::visualize::plots::{self, Figure};
-use crate::visualize::recording::{perturb, read_validation_frame};
-use crate::visualize::report::{Report, ReportSection, ValidationSummary};
+use crate::visualize::recording::{perturb, read_validation_frame, RecordingError};
+use crate::visualize::report::{NoValidationFrame, Report, ReportSection, ValidationSummary};
 use crate::visualize::target_report::{Comparison, TargetSection};
-use rigcal_engine::{RobustKernel, SolverKind, SE3};
+use rigcal_engine::{RobustKernel, SE3};
 use rigcal_sensors::{CalibrationProblem, LoadProgress, Sensor, SensorData, SensorError, Trajectory};
 use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 /// One calibrated pair.
 #[derive(Clone, Debug)]
@@ -129,13 +128,7 @@ impl ConfigRunError {
     pub fn is_input_error(&self) -> bool {
         match self {
             ConfigRunError::Sensor { .. } | ConfigRunError::Pair { .. } => true,
-            ConfigRunError::Pipeline { error, .. } => !matches!(
-                **error,
-                PipelineError::Refine(_)
-                    | PipelineError::Fusion(_)
-                    | PipelineError::SlidingWindow(_)
-                    | PipelineError::Interrupted
-            ),
+            ConfigRunError::Pipeline { error, .. } => error.is_input_error(),
             ConfigRunError::Target { error, .. } => error.is_input_error(),
             ConfigRunError::Output(_) | ConfigRunError::Interrupted(_) => false,
         }
@@ -172,11 +165,7 @@ pub fn run_config_with_loading(
         data.insert(sensor.name().to_string(), d);
     }
     let solve = &cfg.solve;
-    let mode = match solve.mode {
-        SolveMode::TwoStage => Mode::TwoStage,
-        SolveMode::Joint => Mode::Joint,
-        SolveMode::SlidingWindow => Mode::SlidingWindow,
-    };
+    let mode = solve.mode;
     let mut pairs = Vec::new();
     let mut targets = Vec::new();
     let mut extrinsics = Vec::new();
@@ -196,8 +185,8 @@ pub fn run_config_with_loading(
                 Some(f) => loaded.resolve(f),
                 None => [&pair.target, &pair.reference]
                     .into_iter()
-                    .find_map(|n| cfg.sensor(n).and_then(sensor_bag))
-                    .map(|b| loaded.resolve(&b))
+                    .find_map(|n| cfg.sensor(n).and_then(|s| s.bag()))
+                    .map(|b| loaded.resolve(b))
                     .ok_or_else(|| {
                         pair_err(
                             "board.recording: no recording given and neither sensor reads a bag; name the MCAP with the board session"
@@ -267,11 +256,7 @@ pub fn run_config_with_loading(
         settings.refine.solver.max_iterations = solve.optimizer.max_iterations as usize;
         settings.refine.solver.function_tolerance = solve.optimizer.function_tolerance.0;
         settings.refine.solver.threads = solve.optimizer.threads;
-        settings.refine.solver.solver = match solve.optimizer.algorithm {
-            Algorithm::LevenbergMarquardt => SolverKind::LevenbergMarquardt,
-            Algorithm::GaussNewton => SolverKind::GaussNewton,
-            Algorithm::Dogleg => SolverKind::Dogleg,
-        };
+        settings.refine.solver.solver = solve.optimizer.algorithm;
         if let Some(sw) = &solve.sliding_window {
             settings.sliding_window = (sw.window_s.0, sw.step_s.0);
         }
@@ -313,8 +298,8 @@ pub fn run_config_with_loading(
         };
         let mut recordings = Vec::new();
         for name in [&pair.target, &pair.reference] {
-            if let Some(bag) = cfg.sensor(name).and_then(sensor_bag) {
-                let bag = loaded.resolve(&bag);
+            if let Some(bag) = cfg.sensor(name).and_then(|s| s.bag()) {
+                let bag = loaded.resolve(bag);
                 if !recordings.contains(&bag) {
                     recordings.push(bag);
                 }
@@ -459,23 +444,6 @@ fn runs_odometry(sensor: &dyn Sensor) -> bool {
     serde_json::to_value(sensor).ok().is_some_and(|v| v.get("odometry").is_some_and(|o| !o.is_null()))
 }
 
-/// The bag a sensor's trajectory is read from (its settings' `bag`), if any.
-fn sensor_bag(sensor: &dyn Sensor) -> Option<PathBuf> {
-    fn find(v: &serde_json::Value) -> Option<PathBuf> {
-        match v {
-            serde_json::Value::Object(m) => {
-                if let Some(serde_json::Value::String(s)) = m.get("bag") {
-                    return Some(PathBuf::from(s));
-                }
-                m.values().find_map(find)
-            }
-            serde_json::Value::Array(a) => a.iter().find_map(find),
-            _ => None,
-        }
-    }
-    find(&serde_json::to_value(sensor).ok()?)
-}
-
 /// The plots of one pair (file stem, figure) and the messages of those that failed.
 fn pair_figures(p: &PairResult) -> (Vec<(String, Figure)>, Vec<String>) {
     let r = &p.result;
@@ -519,26 +487,27 @@ fn pair_figures(p: &PairResult) -> (Vec<(String, Figure)>, Vec<String>) {
 
 /// The validation frame of one pair (the image with a scan nearest in time in its recording)
 /// and the coloured cloud's PLY, or why there is none.
-fn validation_frame(p: &PairResult, prefix: &str) -> Result<(ValidationSummary, Vec<u8>), String> {
+fn validation_frame(p: &PairResult, prefix: &str) -> Result<(ValidationSummary, Vec<u8>), NoValidationFrame> {
     if p.recordings.is_empty() {
-        return Err("the sensors are not read from a recording (bag) with images and scans".into());
+        return Err(NoValidationFrame::NoRecording);
     }
+    let frame_error = |e: RecordingError| NoValidationFrame::Frame(Arc::new(e));
     let mut why = Vec::new();
     for bag in &p.recordings {
         let frame = match read_validation_frame(bag, &p.reference_trajectory, p.result.time_offset, None) {
             Ok(f) => f,
             Err(e) => {
-                why.push(e.to_string());
+                why.push(Arc::new(e));
                 continue;
             }
         };
         let x = p.result.extrinsic;
-        let v = frame.validate(&x).map_err(|e| e.to_string())?;
+        let v = frame.validate(&x).map_err(frame_error)?;
         let truth = match p.truth_extrinsic {
-            Some(t) => Some(frame.edge_score(&t).map_err(|e| e.to_string())?.score),
+            Some(t) => Some(frame.edge_score(&t).map_err(frame_error)?.score),
             None => None,
         };
-        let perturbed = frame.edge_score(&perturb(&x, 2.0, 0.0)).map_err(|e| e.to_string())?.score;
+        let perturbed = frame.edge_score(&perturb(&x, 2.0, 0.0)).map_err(frame_error)?.score;
         return Ok((
             ValidationSummary {
                 frame: (frame.index, frame.images),
@@ -555,7 +524,7 @@ fn validation_frame(p: &PairResult, prefix: &str) -> Result<(ValidationSummary, 
             v.cloud_ply,
         ));
     }
-    Err(why.join("; "))
+    Err(NoValidationFrame::Unusable(why))
 }
 
 /// The summary of one pair, as printed by the CLI and written to the report.

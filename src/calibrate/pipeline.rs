@@ -52,11 +52,13 @@ pub enum TimeOffsetMode {
     Fixed(f64),
 }
 
-/// The estimation mode.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// The estimation mode: `mode` of a config's `[solve]` table and `rigcal handeye --mode`, by the
+/// same names (`two-stage`, `joint`, `sliding-window`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Mode {
-    /// Camera trajectory optimized with the LiDAR prior, then hand-eye (the paper).
+    /// The paper's method: the camera trajectory optimized with the LiDAR trajectory as prior,
+    /// then hand-eye `AX = XB`.
     TwoStage,
     /// One problem with camera poses, extrinsic, scales and time offset.
     Joint,
@@ -321,6 +323,23 @@ pub enum PipelineError {
     Interrupted,
 }
 
+impl PipelineError {
+    /// Whether the input is at fault (trajectories that cannot be used, do not overlap, cannot
+    /// be associated or do not determine the calibration), not rigcal: exit code 2.
+    pub fn is_input_error(&self) -> bool {
+        match self {
+            PipelineError::Input(_)
+            | PipelineError::TimeOffset(_)
+            | PipelineError::Association(_)
+            | PipelineError::Degenerate(_) => true,
+            PipelineError::Refine(_)
+            | PipelineError::Fusion(_)
+            | PipelineError::SlidingWindow(_)
+            | PipelineError::Interrupted => false,
+        }
+    }
+}
+
 /// Overlap in time of the two trajectories for offsets in `[lo, hi]`; an error when even the
 /// best offset leaves less than `min_s`.
 fn check_overlap(lidar: &Trajectory, camera: &Trajectory, lo: f64, hi: f64, min_s: f64) -> Result<(), PipelineError> {
@@ -384,8 +403,8 @@ fn run_stages(
         progress(stage);
         Ok(())
     };
-    check_trajectory("LiDAR", lidar).map_err(PipelineError::Input)?;
-    check_trajectory("camera", camera).map_err(PipelineError::Input)?;
+    check_trajectory("LiDAR", lidar).map_err(|e| PipelineError::Input(e.to_string()))?;
+    check_trajectory("camera", camera).map_err(|e| PipelineError::Input(e.to_string()))?;
     let mut warnings = Vec::new();
     let min_overlap = (5.0 * settings.association.pair_interval_s).max(5.0);
     let (lo, hi) = match settings.time_offset {

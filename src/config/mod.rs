@@ -41,7 +41,7 @@
 //! initial = { q_xyzw = [0, 0, 0, 1], t_xyz_m = [0, 0, 0] }   # optional: closed form if absent
 //! time_offset = { estimate = true, initial_s = 0.0, range_s = 0.2 }   # t_ref = t_target + offset
 //!
-//! [[calibrate]]                                # the same pair from a checkerboard session
+//! [[calibrate]]                                # the same pair from a checkerboard recording
 //! reference = "lidar"
 //! target = "cam0"
 //! method = "target"                            # default "trajectory"
@@ -59,8 +59,9 @@
 pub mod board;
 pub mod location;
 
+use crate::calibrate::pipeline::Mode;
 use location::{format_path, line_of, parse_path, KeyLocator, Segment};
-use rigcal_engine::SE3;
+use rigcal_engine::{SolverKind, SE3};
 use rigcal_sensors::plugins::noise::PoseNoise;
 use rigcal_sensors::{Sensor, SensorError, SensorKind};
 use serde::{Deserialize, Deserializer, Serialize};
@@ -160,43 +161,19 @@ pub struct OutputSettings {
     pub formats: Vec<OutputFormat>,
 }
 
-/// How the calibration is solved.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum SolveMode {
-    /// The paper's method: camera trajectory optimized with the LiDAR trajectory as prior, then
-    /// hand-eye `AX = XB`.
-    TwoStage,
-    /// One problem with camera poses, extrinsic, scale and time offset.
-    Joint,
-    /// The extrinsic estimated online over a sliding window with marginalization.
-    SlidingWindow,
-}
-
-impl fmt::Display for SolveMode {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            SolveMode::TwoStage => "two-stage",
-            SolveMode::Joint => "joint",
-            SolveMode::SlidingWindow => "sliding-window",
-        })
-    }
-}
-
-/// Nonlinear least-squares algorithm.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Algorithm {
-    /// Levenberg-Marquardt.
+/// The minimizer of `[solve.optimizer] algorithm`, by its config name: the engine's
+/// [`SolverKind`] spelled `levenberg-marquardt`, `gauss-newton` or `dogleg` (serde adapter;
+/// the compiler checks that it lists the same variants).
+#[derive(Serialize, Deserialize)]
+#[serde(remote = "SolverKind", rename = "Algorithm", rename_all = "kebab-case")]
+enum AlgorithmName {
     LevenbergMarquardt,
-    /// Gauss-Newton.
     GaussNewton,
-    /// Powell's dogleg.
     Dogleg,
 }
 
-fn default_algorithm() -> Algorithm {
-    Algorithm::LevenbergMarquardt
+fn default_algorithm() -> SolverKind {
+    SolverKind::LevenbergMarquardt
 }
 fn default_max_iterations() -> u32 {
     100
@@ -209,9 +186,9 @@ fn default_function_tolerance() -> Positive {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OptimizerSettings {
-    /// The algorithm.
-    #[serde(default = "default_algorithm")]
-    pub algorithm: Algorithm,
+    /// The algorithm (`levenberg-marquardt`, `gauss-newton` or `dogleg`).
+    #[serde(default = "default_algorithm", with = "AlgorithmName")]
+    pub algorithm: SolverKind,
     /// Iteration limit (≥ 1).
     #[serde(default = "default_max_iterations")]
     pub max_iterations: u32,
@@ -286,7 +263,7 @@ fn default_observability_threshold() -> Positive {
 #[serde(deny_unknown_fields)]
 pub struct SolveSettings {
     /// Two-stage, joint or sliding-window.
-    pub mode: SolveMode,
+    pub mode: Mode,
     /// Solver options.
     #[serde(default)]
     pub optimizer: OptimizerSettings,
@@ -393,10 +370,10 @@ pub struct PairSettings {
     pub reference: String,
     /// The sensor whose pose in the reference frame is estimated (e.g. the camera).
     pub target: String,
-    /// `trajectory` (default) or `target` (a checkerboard session, needs `board`).
+    /// `trajectory` (default) or `target` (a checkerboard recording, needs `board`).
     #[serde(default, skip_serializing_if = "is_default_method")]
     pub method: Method,
-    /// The checkerboard session of a `method = "target"` pair.
+    /// The checkerboard recording of a `method = "target"` pair.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub board: Option<board::BoardSettings>,
     /// Initial extrinsic; when absent the closed-form hand-eye solution is used.
@@ -549,19 +526,19 @@ fn check(config: &CalibrationConfig, invalid: &Complaint) -> Result<(), ConfigEr
         return Err(invalid("solve.optimizer.max_iterations", "expected at least 1 iteration, got 0".into()));
     }
     match (solve.mode, &solve.sliding_window) {
-        (SolveMode::SlidingWindow, None) => {
+        (Mode::SlidingWindow, None) => {
             return Err(invalid(
                 "solve.mode",
                 "mode = \"sliding-window\" needs a [solve.sliding_window] table with window_s and step_s".into(),
             ))
         }
-        (SolveMode::SlidingWindow, Some(w)) if w.step_s.0 > w.window_s.0 => {
+        (Mode::SlidingWindow, Some(w)) if w.step_s.0 > w.window_s.0 => {
             return Err(invalid(
                 "solve.sliding_window.step_s",
                 format!("the step ({} s) must not exceed the window ({} s)", w.step_s.0, w.window_s.0),
             ))
         }
-        (mode @ (SolveMode::TwoStage | SolveMode::Joint), Some(_)) => {
+        (mode @ (Mode::TwoStage | Mode::Joint), Some(_)) => {
             return Err(invalid(
                 "solve.sliding_window",
                 format!("[solve.sliding_window] is only used with mode = \"sliding-window\", not \"{mode}\""),
