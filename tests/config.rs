@@ -131,8 +131,7 @@ fn solver_algorithm_keeps_its_config_names() {
         let written = toml::to_string(&c.solve).unwrap();
         assert!(written.contains(&format!("algorithm = \"{name}\"")), "{written}");
     }
-    let (_, key, msg) =
-        error_of("mode = \"two-stage\"", "mode = \"two-stage\"\noptimizer = { algorithm = \"lm\" }");
+    let (_, key, msg) = error_of("mode = \"two-stage\"", "mode = \"two-stage\"\noptimizer = { algorithm = \"lm\" }");
     assert_eq!(key, "solve.optimizer.algorithm");
     assert!(msg.contains("`levenberg-marquardt`, `gauss-newton`, `dogleg`"), "{msg}");
 }

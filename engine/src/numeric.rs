@@ -104,9 +104,9 @@ pub enum JacobianCheckError {
         /// The tolerance it exceeds.
         tol: f64,
         /// The analytic Jacobian.
-        analytic: DMatrix<f64>,
+        analytic: Box<DMatrix<f64>>,
         /// The central-difference Jacobian.
-        numeric: DMatrix<f64>,
+        numeric: Box<DMatrix<f64>>,
     },
 }
 
@@ -148,8 +148,8 @@ pub fn check_jacobians(
             numeric_entry: n[(row, col)],
             relative_error,
             tol,
-            analytic: a,
-            numeric: n,
+            analytic: Box::new(a),
+            numeric: Box::new(n),
         });
     }
     Ok(())
