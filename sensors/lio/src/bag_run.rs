@@ -228,23 +228,23 @@ pub enum BagLioError {
 enum ScanTimeError {
     /// The PointCloud2 has no header stamp.
     #[error("the cloud has no header stamp")]
-    NoStamp,
+    MissingStamp,
     /// The time field is missing.
     #[error("no field {0}")]
-    NoField(String),
+    MissingField(String),
     /// The time field has only NaN / infinite values.
     #[error("field {0} has no finite value")]
-    NoFiniteValue(String),
+    AllNonFinite(String),
 }
 
 /// A scan converted to a [`LidarFrame`] (see the module documentation for the time rules).
 fn to_frame(cloud: &PointCloud, time_field: &str, unit_s: f64) -> Result<LidarFrame, ScanTimeError> {
-    let stamp = cloud.stamp.ok_or(ScanTimeError::NoStamp)?;
-    let values = cloud.channel(time_field).ok_or_else(|| ScanTimeError::NoField(time_field.to_string()))?;
+    let stamp = cloud.stamp.ok_or(ScanTimeError::MissingStamp)?;
+    let values = cloud.channel(time_field).ok_or_else(|| ScanTimeError::MissingField(time_field.to_string()))?;
     let mut times: Vec<f64> = values.iter().map(|v| v * unit_s).collect();
     let finite_min = times.iter().copied().filter(|t| t.is_finite()).fold(f64::INFINITY, f64::min);
     if !finite_min.is_finite() && !times.is_empty() {
-        return Err(ScanTimeError::NoFiniteValue(time_field.to_string()));
+        return Err(ScanTimeError::AllNonFinite(time_field.to_string()));
     }
     if finite_min > ABSOLUTE_TIME_S {
         for t in &mut times {
