@@ -8,7 +8,7 @@
 //!   "rigcal_version": "0.1.0",
 //!   "T_lidar_camera": { "q_xyzw": [x, y, z, w], "t_xyz_m": [x, y, z], "matrix": [[4x4 rows]] },
 //!   "parent_frame": "lidar", "child_frame": "cam0",
-//!   "time_offset_s": 0.012,            // t_lidar = t_camera + offset (DESIGN.md); null if not estimated
+//!   "time_offset_s": 0.012,            // t_lidar = t_camera + offset (docs/conventions.md); null if not estimated
 //!   "time_offset_std_s": 0.0004,
 //!   "camera_scale": 2.31,              // camera units per metre; 1 for a metric camera
 //!   "camera_scale_std": 0.004,

@@ -30,7 +30,7 @@ pub struct Args {
     /// Half-width of the automatic time-offset search, seconds.
     #[arg(long, default_value_t = 0.2)]
     pub time_offset_range: f64,
-    /// two-stage (camera trajectory with the LiDAR prior, then AX=XB; the paper), joint, or
+    /// two-stage (camera trajectory with the LiDAR prior, then AX=XB; Zhang et al. 2023), joint, or
     /// sliding-window (the joint problem online over a window, old poses marginalized).
     #[arg(long, default_value = "two-stage", hide_possible_values = true)]
     pub mode: Mode,

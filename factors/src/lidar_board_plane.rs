@@ -15,7 +15,7 @@
 //! joint target-based calibration (this factor with [`crate::board_pnp::BoardPnpFactor`] per
 //! board pose) estimates both; hold it fixed in the optimizer for a two-stage solve. Noise:
 //! `σ` metres on each point's distance (isotropic, dimension `N`); an optional robust kernel
-//! applies to the whole set (one factor). This is the target-based baseline of the paper's
+//! applies to the whole set (one factor). This is the target-based baseline of Zhang et al.'s
 //! Section III comparison: one board pose constrains only the 3 degrees of freedom of its
 //! plane, so several poses with different normals are needed (at least three non-parallel
 //! normals for the translation).

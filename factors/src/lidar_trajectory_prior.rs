@@ -1,4 +1,4 @@
-//! LiDAR-trajectory prior on a camera pose (the paper's fusion of LiDAR trajectory and camera
+//! LiDAR-trajectory prior on a camera pose (Zhang et al.'s fusion of LiDAR trajectory and camera
 //! poses, Section IV A/B, eqs. 14–15).
 //!
 //! # Measurement and frames
@@ -43,7 +43,7 @@
 //! these priors therefore computes the same information-weighted fusion, for all nodes at once:
 //! the Gauss-Newton normal equations `H δ = −g` are `Σ Jᵀ Σ⁻¹ J` sums over both kinds of terms,
 //! `H` is the joint `A`, and its inverse (the engine's marginal covariance) is the fused
-//! covariance. It is the batch (smoothing) form of the paper's Kalman-style recursion, which is
+//! covariance. It is the batch (smoothing) form of Zhang et al.'s Kalman-style recursion, which is
 //! its forward pass on a chain; it relinearizes until convergence instead of fusing once, so on
 //! the nonlinear problem it is the exact minimizer, and on a linear-Gaussian one its first step
 //! is eq. 15.

@@ -1,5 +1,5 @@
 //! Visual-odometry relative-pose factor between two camera poses, with an optional camera
-//! scale and the paper's speed-dependent covariance (eq. 13).
+//! scale and Zhang et al.'s speed-dependent covariance (eq. 13).
 //!
 //! # Measurement and frames
 //!
@@ -7,7 +7,7 @@
 //! (`T_i = T_world_camera(t_i)`), with its translation in camera units. The pose variables are
 //! either in the same units ([`VoBetweenFactor::new`]: no scale) or metric with a scale variable
 //! `s` (camera units per metre, [`VoBetweenFactor::with_scale`]), whose metric measurement is
-//! `Z̃ = D_s(Z) = (R_Z, t_Z / s)`. (The paper's "scaled camera trajectory": the pose variables
+//! `Z̃ = D_s(Z) = (R_Z, t_Z / s)`. (Zhang et al.'s "scaled camera trajectory": the pose variables
 //! can then share the LiDAR world frame, see [`crate::lidar_trajectory_prior`].)
 //!
 //! # Residual (6, `[ω; v]`, as [`crate::BetweenSE3`])

@@ -12,7 +12,7 @@
 //!
 //! Tests: (a) noise-free recovery from a perturbed guess; (b) statistical consistency (NEES) of
 //! the estimate and of the engine's marginal covariance over 100 noisy seeds; (c) the two-stage
-//! method of the paper: a drifting VO trajectory corrected by LiDAR-trajectory priors.
+//! method of Zhang et al. (2023): a drifting VO trajectory corrected by LiDAR-trajectory priors.
 
 use nalgebra::{DMatrix, DVector, Matrix6, Vector3, Vector6};
 use rand::{rngs::StdRng, Rng, SeedableRng};
@@ -301,7 +301,7 @@ fn estimate_and_covariance_are_consistent_over_100_seeds() {
 /// Paper Section IV A/B, the two-stage front half: a drifting VO camera trajectory (speed-
 /// dependent noise, eq. 13) fused with the LiDAR trajectory through LiDAR-trajectory priors
 /// (eqs. 14–15) with the extrinsic and the time offset held fixed at their first-stage values
-/// (the paper aligns time first); the scale is estimated. (With δ free as well, it is only
+/// (Zhang et al. 2023 align time first); the scale is estimated. (With δ free as well, it is only
 /// weakly determined here — a time shift of the whole camera trajectory along the path changes
 /// the VO relative motions only through the acceleration — and came out ~9 ms off with this
 /// LiDAR noise; δ belongs to the hand-eye stage.)

@@ -4,7 +4,7 @@
 //! the border). Points are in the LiDAR frame (metres).
 //!
 //! 1. Optional region of interest: only points inside an axis-aligned box `[min, max]` (LiDAR
-//!    frame) are kept (the fallback for a board touching other objects; the paper labels the
+//!    frame) are kept (the fallback for a board touching other objects; Zhang et al. (2023) label the
 //!    board by hand).
 //! 2. Clusters: points are binned into cubic voxels of side `c = cluster_gap_m`; voxels that
 //!    touch (26-neighbourhood) form one cluster (union-find). A free-standing board separated

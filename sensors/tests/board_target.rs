@@ -15,7 +15,7 @@ use rigcal_sim::rig::SimulationConfig;
 use rigcal_sim::scene::SceneConfig;
 use rigcal_sim::SimulationError;
 
-/// A garage rig with a narrow-angle camera (fx 1000 px) and the paper's board.
+/// A garage rig with a narrow-angle camera (fx 1000 px) and Zhang et al.'s board.
 fn config(seed: u64) -> SimulationConfig {
     let mut c = default_config(SceneConfig::default(), LidarConfig::default(), 10.0, seed);
     c.camera = CameraConfig {

@@ -4,7 +4,7 @@
 //! # Association
 //!
 //! The reference (LiDAR) runs on its clock `t`, the target (camera) on its clock `τ`, with
-//! `t = τ + δ` (DESIGN.md). The samples are the **camera stamps**: the camera poses are used
+//! `t = τ + δ` (docs/conventions.md). The samples are the **camera stamps**: the camera poses are used
 //! where they were measured, and the LiDAR trajectory is interpolated on SE(3) at `τ_k + δ`
 //! ([`rigcal_factors::PoseSnippet`], by default the C¹ cubic Hermite of
 //! [`rigcal_factors::pose_interpolation`]) — never nearest neighbour. This holds whichever

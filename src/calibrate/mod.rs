@@ -1,4 +1,4 @@
-//! The trajectory-based LiDAR-camera calibration pipeline (the paper's method, made robust):
+//! The trajectory-based LiDAR-camera calibration pipeline (Zhang et al.'s method, made robust):
 //! time alignment, association, closed-form initialization, two-stage / joint / sliding-window
 //! estimation and the observability analysis.
 //!

@@ -1,8 +1,8 @@
-//! The whole overlap-free LiDAR-camera calibration from two trajectories (the paper's method,
+//! The whole overlap-free LiDAR-camera calibration from two trajectories (Zhang et al.'s method,
 //! made robust): input checks → time offset → association → RANSAC closed form with scale →
 //! nonlinear hand-eye refinement (observability, weak directions held) → the chosen mode:
 //!
-//! * **two-stage** (the paper): the camera trajectory is optimized with the LiDAR trajectory as
+//! * **two-stage** (Zhang et al. 2023): the camera trajectory is optimized with the LiDAR trajectory as
 //!   prior ([`trajectory_fusion`] with `X` and `δ` held at the refinement's values; the scales
 //!   come out of it), then `A X = X B` is solved on the fused, metric camera trajectory; the
 //!   directions the refinement found weak stay held there and reported (the fused trajectory
@@ -11,7 +11,7 @@
 //!   ([`trajectory_fusion`] with everything free; weak directions held as found by the
 //!   refinement), whose marginal covariance is the reported uncertainty.
 //!
-//! Conventions (DESIGN.md): `X = T_lidar_camera`, `A X = X B` with `A` the LiDAR motion and `B`
+//! Conventions (docs/conventions.md): `X = T_lidar_camera`, `A X = X B` with `A` the LiDAR motion and `B`
 //! the camera motion, scale in camera units per metre, `t_lidar = t_camera + δ`, covariances of
 //! right perturbations `[ω; v]` in the camera frame (rad², m²), weak axes in the LiDAR frame.
 //!
@@ -58,7 +58,7 @@ pub enum TimeOffsetMode {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Mode {
-    /// The paper's method: the camera trajectory optimized with the LiDAR trajectory as prior,
+    /// Zhang et al.'s method: the camera trajectory optimized with the LiDAR trajectory as prior,
     /// then hand-eye `AX = XB`.
     TwoStage,
     /// One problem with camera poses, extrinsic, scales and time offset.

@@ -18,7 +18,7 @@
 //!
 //! # Why the LiDAR side moves with `δ`
 //!
-//! Interpolating the camera at `t − δ` instead (as this module first did) biases `δ`: the
+//! Interpolating the camera at `t − δ` instead would bias `δ`: the
 //! interpolated pose between two noisy camera poses has the variance `((1 − α)² + α²) σ²`, half
 //! as large mid-interval as at a pose, so with fixed weights the expected cost falls as `δ`
 //! moves the queries away from the camera poses, and the minimum moves with it (errors in
@@ -26,19 +26,8 @@
 //! noise to depend on `δ` (smaller noise, 10 Hz instead of 30 Hz: a much weaker pull), and the
 //! cubic interpolation keeps the 10 Hz interpolation error (also `δ`-dependent) small.
 //!
-//! Measured with `examples/time_offset_study.rs` (90 s handheld walk, LiDAR 10 Hz, VO 30 Hz,
-//! six seeds, two-stage result, default noise settings):
-//!
-//! * noise-free: `δ` exact either way (< 0.03 ms), also with the geodesic LiDAR interpolation
-//!   (its error alone does not bias `δ`);
-//! * camera interpolated (before): camera noise alone (1 mrad / 3 mm), RMS error 3.5 ms when the
-//!   true `δ` puts the queries on camera poses, 0.3 ms when it puts them mid-interval, mean
-//!   +2.8 ms (towards mid-interval) at `δ` = 37 ms; LiDAR noise alone 0.2–0.35 ms; both 2.7–4.1
-//!   ms RMS at the offsets on or near camera poses;
-//! * LiDAR interpolated (cubic), three interleaved chains of pairs: camera noise alone 0.32 ms
-//!   RMS whatever the offset, both 0.48–0.55 ms; the reported σ is 0.76 ms with the default
-//!   (larger than simulated) noise settings and 0.54 ms with the simulator's, i.e. the error is
-//!   about one σ.
+//! `examples/time_offset_study.rs` measures both choices (`BENCHMARKS.md`, "Time offset: which
+//! side is interpolated").
 //!
 //! # Observability
 //!

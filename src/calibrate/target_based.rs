@@ -1,4 +1,4 @@
-//! Target-based LiDAR–camera calibration (the paper's Section III baseline, automatic): a
+//! Target-based LiDAR–camera calibration (Zhang et al.'s Section III baseline, automatic): a
 //! checkerboard seen at several poses by the camera and the LiDAR.
 //!
 //! # Per view
@@ -38,7 +38,7 @@
 //!    the marginal covariance of `X` (`(JᵀJ)⁻¹` Schur-complemented onto `X`, tangent `[ω; v]` of
 //!    `T_lidar_camera`) reflects the data's actual noise.
 //!
-//! Units: pixels, metres, radians; frames as `DESIGN.md` (`T_lidar_camera` maps camera points
+//! Units: pixels, metres, radians; frames as `docs/conventions.md` (`T_lidar_camera` maps camera points
 //! into the LiDAR frame).
 
 use nalgebra::{Matrix3, Matrix6, Vector2, Vector3};

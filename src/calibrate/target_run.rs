@@ -21,7 +21,7 @@
 //!
 //! # Output
 //!
-//! `T_lidar_camera` (frames as `DESIGN.md`), its covariance (`[ω; v]` right perturbation, rad
+//! `T_lidar_camera` (frames as `docs/conventions.md`), its covariance (`[ω; v]` right perturbation, rad
 //! and m) and observability: the board normals' spread `λ_min / λ_max`; the run stops with
 //! [`TargetError::Degenerate`] below `min_normal_spread` and warns below ten times it. The time
 //! offset is not estimated (`time_offset_s = null`).

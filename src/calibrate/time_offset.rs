@@ -6,7 +6,7 @@
 //! For a rigid rig, `‖ω_lidar(t)‖ = ‖ω_camera(t − δ)‖` whatever the extrinsic rotation (the
 //! angular velocities differ only by the rotation `R_X`) and whatever the camera scale (rotation
 //! has none): the magnitude is the one signal both trajectories share before anything is
-//! calibrated. The convention is DESIGN.md's `t_lidar = t_camera + δ`: an event at camera time
+//! calibrated. The convention is docs/conventions.md's `t_lidar = t_camera + δ`: an event at camera time
 //! `τ` is seen by the LiDAR at `τ + δ`.
 //!
 //! # Method

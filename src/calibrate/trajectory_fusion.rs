@@ -1,4 +1,4 @@
-//! The camera trajectory fused with the LiDAR trajectory as prior (the paper's graph
+//! The camera trajectory fused with the LiDAR trajectory as prior (Zhang et al.'s graph
 //! optimization, Section IV A/B): stage one of the two-stage calibration, and, with the
 //! extrinsic and time offset free, the joint calibration problem.
 //!

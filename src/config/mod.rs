@@ -296,7 +296,7 @@ fn default_range() -> Positive {
     Positive(0.2)
 }
 
-/// The time offset of a pair: `t_reference = t_target + offset` (DESIGN.md).
+/// The time offset of a pair: `t_reference = t_target + offset` (docs/conventions.md).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TimeOffsetSettings {

@@ -3,7 +3,7 @@
 //! one camera image with the LiDAR scan nearest in time, the scan's points moved into the LiDAR
 //! frame at the image's time through the LiDAR trajectory.
 //!
-//! Clocks (DESIGN.md): the image stamp `τ` is on the camera clock, the LiDAR's on its own;
+//! Clocks (docs/conventions.md): the image stamp `τ` is on the camera clock, the LiDAR's on its own;
 //! `t_lidar = τ + δ`. A scan whose points carry a per-point `time` channel (seconds from the
 //! scan stamp; raw, not deskewed) is deskewed: point `p` at `t = stamp + dt` goes to
 //! `T_w_l(τ + δ)⁻¹ T_w_l(t) p` with the trajectory interpolated on SE(3). Points at times the

@@ -28,7 +28,7 @@
 //!   preintegration, bias random walk and scan-to-map factors over the last `N` frames, the
 //!   oldest marginalized into a prior), enabled by [`LioOptions::smoother`].
 //!
-//! Frames and conventions follow DESIGN.md: `T_a_b` maps points of b into a, tangents `[ω; v]`
+//! Frames and conventions follow docs/conventions.md: `T_a_b` maps points of b into a, tangents `[ω; v]`
 //! with right perturbation, metres, radians, seconds. The trajectory is a
 //! [`rigcal_io::Trajectory`] (write it with [`rigcal_io::trajectory::write_tum`]).
 //!

@@ -40,7 +40,7 @@
 //!
 //! # Output covariance
 //!
-//! The 6×6 covariance of `T_world_lidar` in `[ω; v]`, right perturbation (DESIGN.md):
+//! The 6×6 covariance of `T_world_lidar` in `[ω; v]`, right perturbation (docs/conventions.md):
 //! `Σ = Ad(T_imu_lidar⁻¹) G P_pose Gᵀ Ad(T_imu_lidar⁻¹)ᵀ` with `G = diag(I, Rᵀ)` (the world
 //! position error `δp` is `R v` in the body-frame tangent).
 //!

@@ -1,10 +1,10 @@
 //! A checkerboard calibration target in the simulated scene, presented to the still rig at a
-//! sequence of poses (the target-based session of the paper's Section III).
+//! sequence of poses (the target-based session of Zhang et al.'s Section III).
 //!
 //! # The plate
 //!
 //! A rigid flat plate of `squares_x × squares_y` squares of side `s = square_size_m` (default
-//! the paper's 650 × 500 mm board: 13 × 10 squares of 50 mm) with a white border of
+//! Zhang et al.'s 650 × 500 mm board: 13 × 10 squares of 50 mm) with a white border of
 //! `border_m` around them. Its inner corners are the [`BoardTarget`] checkerboard of
 //! `rows = squares_y − 1`, `cols = squares_x − 1`: the board frame has its origin at inner corner
 //! 0, `x` along the columns, `y` along the rows, `z` the plate normal, so inner corner

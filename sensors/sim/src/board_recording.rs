@@ -17,7 +17,7 @@
 //! # Truth
 //!
 //! [`BoardTruth`]: the board's geometry and, per pose, the hold, the image stamp and the true
-//! `T_camera_board` / `T_lidar_board` (frames as `DESIGN.md`).
+//! `T_camera_board` / `T_lidar_board` (frames as `docs/conventions.md`).
 
 use super::board::BoardSession;
 use super::rig::{ImageRecording, PointFields, Rig, TopicTruth};

@@ -10,7 +10,7 @@
 //! plugins (`rigcal-sensors`), none of which depends on it at normal build time (the odometry's
 //! and the plugins' tests use it); `rigcal simulate` in the root crate runs it.
 //!
-//! Frames (as `../DESIGN.md`): the world is z-up with the ground at `z = 0`; the rig frame is the
+//! Frames (as `docs/conventions.md`): the world is z-up with the ground at `z = 0`; the rig frame is the
 //! IMU frame (x forward, y left, z up); `T_imu_lidar` and `T_lidar_camera` are the extrinsics; the
 //! camera frame is optical (z forward, x right, y down). Every pose `T_a_b` maps points of `b`
 //! into `a`. Stamps are seconds on the LiDAR / IMU clock unless a field says otherwise; the camera

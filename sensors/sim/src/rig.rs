@@ -3,7 +3,7 @@
 //! A [`SimulationConfig`] names the scene, the rig's motion, each sensor's model and the rig's
 //! extrinsics; [`SimulationConfig::build`] checks every setting and builds the models into a
 //! [`Rig`]. The truth ([`SimulationTruth`], written as `truth.json`) uses the conventions of
-//! `DESIGN.md`: `T_lidar_camera` maps camera points into the LiDAR frame, `T_imu_lidar` LiDAR
+//! `docs/conventions.md`: `T_lidar_camera` maps camera points into the LiDAR frame, `T_imu_lidar` LiDAR
 //! points into the IMU (rig) frame, `t_lidar = t_camera + time_offset_s`, and the camera scale
 //! is camera units per metre, one per visual-odometry map segment.
 //!

@@ -2,7 +2,7 @@
 //! metric (stereo, RGB-D, VIO) or monocular with an unknown scale `s` (camera units per metre).
 //!
 //! It contributes one SE(3) pose variable per VO pose and a [`VoBetweenFactor`] between
-//! consecutive poses, with the paper's speed-dependent covariance (eq. 13)
+//! consecutive poses, with Zhang et al.'s speed-dependent covariance (eq. 13)
 //! `Σ_rv = (v + λ) Σ_r0 / k`, `v` the speed over the step (see `rigcal_factors::vo_between`).
 //!
 //! * `metric = true`: the poses are the VO poses as they are, the factors have no scale.
@@ -32,7 +32,7 @@ use rigcal_factors::{SpeedDependentNoise, VoBetweenFactor};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// The speed-dependent VO noise settings (eq. 13 of the paper).
+/// The speed-dependent VO noise settings (eq. 13 of Zhang et al. 2023).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VoNoise {

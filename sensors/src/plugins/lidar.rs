@@ -3,7 +3,7 @@
 //! the raw scans and IMU of a recording, run through rigcal's LiDAR-inertial odometry
 //! ([`super::lidar_odometry`]).
 //!
-//! It contributes its trajectory as a fixed reference of the problem (the paper's LiDAR
+//! It contributes its trajectory as a fixed reference of the problem (Zhang et al.'s LiDAR
 //! trajectory prior): calibration factors interpolate it on SE(3). Per-pose covariances come from
 //! the source when it has them (`PoseWithCovarianceStamped`, `Odometry`), else from `noise`
 //! (isotropic, `[ω; v]`, rad² / m²).

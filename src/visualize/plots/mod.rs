@@ -2,7 +2,7 @@
 //! rendered as SVG (inlined in `report.html`) and PNG (beside it).
 //!
 //! * [`trajectories`]: the LiDAR trajectory and the camera trajectory before and after the
-//!   alignment (scaled, mapped through the extrinsic), top view, as the paper's Fig. 4.
+//!   alignment (scaled, mapped through the extrinsic), top view, as Zhang et al.'s Fig. 4.
 //! * [`residuals`]: the hand-eye residual of every motion pair over time, rejected pairs
 //!   marked.
 //! * [`histogram`]: histograms of those residuals, kept and rejected pairs stacked.

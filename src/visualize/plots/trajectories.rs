@@ -1,5 +1,5 @@
 //! The LiDAR trajectory with the camera trajectory before and after the alignment, top view
-//! (the paper's Fig. 4).
+//! (Zhang et al.'s Fig. 4).
 //!
 //! *Before*: the camera positions as the VO gives them (camera units, its own first frame),
 //! moved to start where the LiDAR starts. *After*: each camera pose `T_c0_c(τ)` taken into the
