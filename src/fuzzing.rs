@@ -5,8 +5,8 @@
 //! `fuzz/seeds/<target>/`, by the regular test suite (`tests/fuzz_seeds.rs`), so every input that
 //! once crashed a reader stays a regression test.
 
-use rigcal_factors::g2o::{self, NonPositiveDefinite};
 use rigcal_io::bag::{self, Bag};
+use rigcal_io::graph::g2o::{self, NonPositiveDefinite};
 use rigcal_io::pointcloud;
 use rigcal_io::trajectory;
 use std::path::Path;

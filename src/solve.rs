@@ -7,8 +7,8 @@
 
 use anyhow::Context;
 use rigcal_engine::{EngineError, FactorGraph, Key, Optimizer, SolverOptions, Summary, Values};
-use rigcal_factors::bal::{self, BalError, BalProblem};
-use rigcal_factors::g2o::{self, G2oError, NonPositiveDefinite};
+use rigcal_io::graph::bal::{self, BalError, BalProblem};
+use rigcal_io::graph::g2o::{self, G2oError, NonPositiveDefinite};
 use rigcal_solvers::chordal_initialization::chordal_initialization_interruptible;
 use serde::Serialize;
 use std::fmt::Write as _;

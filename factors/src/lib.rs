@@ -3,12 +3,12 @@
 //! The factors of rigcal, one file per factor, each with its math (residual, frames, units,
 //! noise) in its doc comment and analytic Jacobians checked against central differences in its
 //! tests; what factors need to be built (camera models, IMU preintegration, SE(3) pose
-//! interpolation, the k-d-tree point-cloud map of the ICP factors); and the graph file formats
-//! (g2o, BAL) that turn files into factors and values. Depends on `rigcal-engine` only.
+//! interpolation, the k-d-tree point-cloud map of the ICP factors). Depends on `rigcal-engine`
+//! only.
 //!
 //! What it is not for: solving (the engine is `rigcal-engine`; the solvers built on these
 //! factors, closed-form and certified hand-eye, chordal initialization and ICP registration,
-//! are `rigcal-solvers`) or reading sensor recordings (that is `rigcal-sensors`).
+//! are `rigcal-solvers`) or reading files (the g2o / BAL graph formats and sensor recordings are `rigcal-io`).
 //!
 //! Adding a factor: one new file here with a struct holding a `#[serde(flatten)]`
 //! [`FactorCore`](rigcal_engine::FactorCore) (keys, noise model, robust kernel) next to the
@@ -17,13 +17,11 @@
 //! doc-commented math and a Jacobian test using `rigcal_engine::numeric::check_jacobians`; then
 //! a `pub mod` line below. Nothing in the engine changes.
 
-pub mod bal;
 pub mod between_se2;
 pub mod between_se3;
 pub mod board_pnp;
 pub mod camera_model;
 pub mod directional_prior_se3;
-pub mod g2o;
 pub mod hand_eye;
 pub mod imu_bias_random_walk;
 pub mod imu_factor;

@@ -2,8 +2,8 @@
 
 use nalgebra::{Vector2, Vector6};
 use rigcal_engine::{FactorGraph, Key, NoiseModel, RobustKernel, Values, SE2, SE3};
-use rigcal_factors::g2o::{self, G2oError, NonPositiveDefinite};
 use rigcal_factors::{BetweenSE2, BetweenSE3, PriorSE2, PriorSE3};
+use rigcal_io::graph::g2o::{self, G2oError, NonPositiveDefinite};
 use std::path::Path;
 
 fn data(rel: &str) -> std::path::PathBuf {

@@ -18,11 +18,11 @@
 //! out of range, a non-finite number, a missing or extra number, or a camera or point that
 //! no observation uses (its parameters would be undetermined) is an error.
 
-use crate::snavely_camera::SnavelyCamera;
-use crate::snavely_reprojection::SnavelyReprojection;
 use nalgebra::{Vector2, Vector3};
 use rigcal_engine::factor::factor_as;
 use rigcal_engine::{FactorGraph, Key, NoiseModel, Point3, Values};
+use rigcal_factors::snavely_camera::SnavelyCamera;
+use rigcal_factors::snavely_reprojection::SnavelyReprojection;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use thiserror::Error;

@@ -6,10 +6,10 @@
 //! * `EDGE_SE3:QUAT i j x y z qx qy qz qw` + 21 values: the upper triangle (row-major) of the
 //!   6×6 information matrix in g2o's `[t; q.vec]` order. It is reordered to `[ω; v]` and
 //!   otherwise taken as is, as GTSAM's `readG2o` does, so the cost equals GTSAM's
-//!   `graph.error` on the same file ([`crate::BetweenSE3`]).
+//!   `graph.error` on the same file ([`rigcal_factors::BetweenSE3`]).
 //! * `VERTEX_SE2 id x y θ`
 //! * `EDGE_SE2 i j dx dy dθ I11 I12 I13 I22 I23 I33` (`[x, y, θ]` order, reordered to
-//!   `[θ, x, y]`; [`crate::BetweenSE2`]).
+//!   `[θ, x, y]`; [`rigcal_factors::BetweenSE2`]).
 //! * `FIX id...`: vertices held fixed.
 //!
 //! A file with edges but no vertices is initialized by chaining odometry edges (`j = i + 1`)
@@ -19,10 +19,10 @@
 //! definite matrix (eigenvalues clipped to `1e-9 λ_max`) and counts the edges so changed.
 //! Any other malformed line is an error with the file, line number and what was expected.
 
-use crate::{BetweenSE2, BetweenSE3};
 use nalgebra::{DMatrix, Matrix3, Matrix6, Quaternion, UnitQuaternion, Vector2, Vector3};
 use rigcal_engine::factor::factor_as;
 use rigcal_engine::{downcast, FactorGraph, Key, NoiseError, NoiseModel, Values, SE2, SE3, SO3};
+use rigcal_factors::{BetweenSE2, BetweenSE3};
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
