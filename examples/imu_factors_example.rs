@@ -128,7 +128,7 @@ fn main() -> Result<()> {
                 k += 1;
                 graph.add(ImuFactor::new(x(k - 1), v(k - 1), x(k), v(k), b(k - 1), pim.clone())?);
                 graph.add(ImuBiasRandomWalk::with_noise(b(k - 1), b(k), bias_noise.clone())?);
-                graph.add(PositionPriorSE3::new(x(k), *z, gps_noise.clone()).map_err(anyhow::Error::msg)?);
+                graph.add(PositionPriorSE3::new(x(k), *z, gps_noise.clone())?);
                 let predicted = pim.predict(&prev_state, &prev_bias);
                 values.insert(x(k), predicted.pose)?;
                 values.insert(v(k), VectorVariable::from_slice(predicted.velocity.as_slice()))?;

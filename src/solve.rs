@@ -117,8 +117,8 @@ impl SolveError {
 #[derive(Debug, Error)]
 pub enum WriteError {
     /// A g2o pose graph (a value of a type g2o has no vertex for).
-    #[error("{0}")]
-    PoseGraph(String),
+    #[error(transparent)]
+    PoseGraph(g2o::G2oWriteError),
     /// A BAL problem.
     #[error(transparent)]
     Bundle(BalError),

@@ -53,7 +53,7 @@ pub use noise::{NoiseError, NoiseModel};
 pub use optimizer::{Optimizer, SolverKind, SolverOptions, Summary, Termination};
 pub use prior::VariablePrior;
 pub use robust::RobustKernel;
-pub use row_scaled::RowScaledFactor;
+pub use row_scaled::{RowScaleError, RowScaledFactor};
 pub use values::Values;
 pub use variable::{downcast, Point3, Variable, VectorVariable};
 pub use variance_components::{

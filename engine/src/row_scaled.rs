@@ -30,6 +30,47 @@ use nalgebra::DMatrixViewMut;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::sync::Arc;
 
+/// Why [`RowScaledFactor::new`] refused its arguments.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum RowScaleError {
+    /// The factor index is not in the graph.
+    #[error("factor index {index} out of range (graph has {factors} factors)")]
+    UnknownFactor {
+        /// The index asked for.
+        index: usize,
+        /// How many factors the graph has.
+        factors: usize,
+    },
+    /// Not one scale per residual row.
+    #[error("factor {index}: {scales} row scales for a residual of dimension {rows}")]
+    RowCount {
+        /// The factor.
+        index: usize,
+        /// Scales given.
+        scales: usize,
+        /// Residual rows of the factor.
+        rows: usize,
+    },
+    /// A scale that is not finite and positive.
+    #[error("factor {index}: row scale {row} is {scale}; expected a finite value > 0")]
+    BadScale {
+        /// The factor.
+        index: usize,
+        /// The row.
+        row: usize,
+        /// The scale given.
+        scale: f64,
+    },
+    /// The scaled noise model is not valid.
+    #[error("factor {index}: {reason}")]
+    Noise {
+        /// The factor.
+        index: usize,
+        /// What is wrong with it.
+        reason: String,
+    },
+}
+
 /// Factor `index` of `graph` with whitened rows scaled by `row_scale` (module documentation).
 #[derive(Debug)]
 pub struct RowScaledFactor {
@@ -43,19 +84,22 @@ pub struct RowScaledFactor {
 impl RowScaledFactor {
     /// Wraps factor `index` of `graph`. `row_scale` must have one finite, positive entry per
     /// residual row. `with_kernel`: keep the factor's robust kernel (else none).
-    pub fn new(graph: Arc<FactorGraph>, index: usize, row_scale: Vec<f64>, with_kernel: bool) -> Result<Self, String> {
-        let f = graph
-            .factors()
-            .get(index)
-            .ok_or_else(|| format!("factor index {index} out of range (graph has {} factors)", graph.len()))?;
+    pub fn new(
+        graph: Arc<FactorGraph>,
+        index: usize,
+        row_scale: Vec<f64>,
+        with_kernel: bool,
+    ) -> Result<Self, RowScaleError> {
+        let f = graph.factors().get(index).ok_or(RowScaleError::UnknownFactor { index, factors: graph.len() })?;
         let m = f.residual_dim();
         if row_scale.len() != m {
-            return Err(format!("factor {index}: {} row scales for a residual of dimension {m}", row_scale.len()));
+            return Err(RowScaleError::RowCount { index, scales: row_scale.len(), rows: m });
         }
-        if let Some((i, s)) = row_scale.iter().enumerate().find(|(_, s)| !(s.is_finite() && **s > 0.0)) {
-            return Err(format!("factor {index}: row scale {i} is {s}; expected a finite value > 0"));
+        if let Some((row, &scale)) = row_scale.iter().enumerate().find(|(_, s)| !(s.is_finite() && **s > 0.0)) {
+            return Err(RowScaleError::BadScale { index, row, scale });
         }
-        let noise = scaled_noise(f.noise_model(), &row_scale)?;
+        let noise =
+            scaled_noise(f.noise_model(), &row_scale).map_err(|reason| RowScaleError::Noise { index, reason })?;
         let kernel = if with_kernel { f.robust_kernel().copied() } else { None };
         Ok(Self { graph, index, row_scale, noise, kernel })
     }

@@ -602,7 +602,7 @@ fn reweighted(
         let w = weights.map_or(1.0, |w| w[fi].max(ROBUST_WEIGHT_FLOOR).sqrt());
         let scale: Vec<f64> = rows.iter().map(|g| w / g.map_or(1.0, |g| sigma2[g].sqrt())).collect();
         let f = RowScaledFactor::new(graph.clone(), fi, scale, weights.is_none())
-            .map_err(|message| EngineError::BadFactor { factor: fi, message })?;
+            .map_err(|e| EngineError::BadFactor { factor: fi, message: e.to_string() })?;
         out.add(f);
     }
     Ok(out)

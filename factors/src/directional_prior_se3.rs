@@ -23,6 +23,20 @@ use rigcal_engine::{Factor, FactorCore, FactorError, Key, NoiseModel, Variable, 
 use serde::{Deserialize, Serialize};
 
 /// `Uᵀ Log(Z⁻¹ T)`; see the module documentation.
+/// Why [`DirectionalPriorSE3::new`] refused its arguments.
+#[derive(Clone, Debug, thiserror::Error)]
+pub enum DirectionalPriorError {
+    /// No direction, or more than six.
+    #[error("a directional prior holds 1 to 6 directions, got {0}")]
+    DirectionCount(usize),
+    /// Direction `i` is zero, not finite or in the span of the previous ones.
+    #[error("direction {0} is zero, not finite or depends on the previous ones")]
+    Dependent(usize),
+    /// The standard deviation makes no noise model (`σ ≤ 0` or not finite).
+    #[error(transparent)]
+    Noise(#[from] rigcal_engine::NoiseError),
+}
+
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct DirectionalPriorSE3 {
     #[serde(flatten)]
@@ -36,9 +50,14 @@ pub struct DirectionalPriorSE3 {
 impl DirectionalPriorSE3 {
     /// Holds `directions` (orthonormalized here) of `key` at `measured` with standard deviation
     /// `sigma`. Errors: no direction, more than 6, a zero or dependent direction, `sigma ≤ 0`.
-    pub fn new(key: Key, measured: SE3, directions: &[Vector6<f64>], sigma: f64) -> Result<Self, String> {
+    pub fn new(
+        key: Key,
+        measured: SE3,
+        directions: &[Vector6<f64>],
+        sigma: f64,
+    ) -> Result<Self, DirectionalPriorError> {
         if directions.is_empty() || directions.len() > 6 {
-            return Err(format!("a directional prior holds 1 to 6 directions, got {}", directions.len()));
+            return Err(DirectionalPriorError::DirectionCount(directions.len()));
         }
         let mut basis: Vec<Vector6<f64>> = Vec::new();
         for (i, d) in directions.iter().enumerate() {
@@ -48,11 +67,11 @@ impl DirectionalPriorSE3 {
             }
             let n = v.norm();
             if !(n.is_finite() && n > 1e-9 * d.norm().max(1e-300)) || d.norm() == 0.0 {
-                return Err(format!("direction {i} is zero, not finite or depends on the previous ones"));
+                return Err(DirectionalPriorError::Dependent(i));
             }
             basis.push(v / n);
         }
-        let noise = NoiseModel::isotropic(basis.len(), sigma).map_err(|e| e.to_string())?;
+        let noise = NoiseModel::isotropic(basis.len(), sigma)?;
         Ok(Self {
             core: FactorCore::new([key], noise),
             measured,

@@ -12,6 +12,17 @@ use rigcal_engine::{Factor, FactorCore, FactorError, Key, NoiseModel, Variable, 
 use serde::{Deserialize, Serialize};
 
 /// `p − z`; see the module documentation.
+/// Why [`PositionPriorSE3::new`] refused its arguments.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum PositionPriorError {
+    /// The noise model is not 3-dimensional.
+    #[error("a position prior needs a 3-dimensional noise model, got {0}")]
+    NoiseDimension(usize),
+    /// The measured position has a NaN or infinite coordinate.
+    #[error("the measured position is not finite: {0:?}")]
+    NotFinite(Vector3<f64>),
+}
+
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PositionPriorSE3 {
     #[serde(flatten)]
@@ -22,12 +33,12 @@ pub struct PositionPriorSE3 {
 
 impl PositionPriorSE3 {
     /// A position prior on `key` (an SE(3) pose); `noise` must be 3-dimensional.
-    pub fn new(key: Key, measured: Vector3<f64>, noise: NoiseModel) -> Result<Self, String> {
+    pub fn new(key: Key, measured: Vector3<f64>, noise: NoiseModel) -> Result<Self, PositionPriorError> {
         if noise.dim() != 3 {
-            return Err(format!("a position prior needs a 3-dimensional noise model, got {}", noise.dim()));
+            return Err(PositionPriorError::NoiseDimension(noise.dim()));
         }
         if !measured.iter().all(|v| v.is_finite()) {
-            return Err(format!("the measured position is not finite: {measured:?}"));
+            return Err(PositionPriorError::NotFinite(measured));
         }
         Ok(Self { core: FactorCore::new([key], noise), measured })
     }
@@ -83,9 +94,11 @@ mod tests {
     #[test]
     fn bad_noise_dimension_and_non_finite_position_are_errors() {
         let e = PositionPriorSE3::new(Key(0), Vector3::zeros(), NoiseModel::isotropic(6, 1.0).unwrap()).unwrap_err();
-        assert!(e.contains("3-dimensional"), "{e}");
+        assert_eq!(e, PositionPriorError::NoiseDimension(6));
+        assert!(e.to_string().contains("3-dimensional"), "{e}");
         let e = PositionPriorSE3::new(Key(0), Vector3::new(f64::NAN, 0.0, 0.0), NoiseModel::isotropic(3, 1.0).unwrap())
             .unwrap_err();
-        assert!(e.contains("not finite"), "{e}");
+        assert!(matches!(e, PositionPriorError::NotFinite(_)), "{e}");
+        assert!(e.to_string().contains("not finite"), "{e}");
     }
 }

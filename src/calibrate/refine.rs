@@ -677,7 +677,10 @@ pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined,
     }
     let hold_at = input.prior.map(|(m, _)| m).unwrap_or(input.extrinsic);
     let mut holds: Vec<DirectionalPriorSE3> = input.inherited_holds.to_vec();
-    let hold_error = |m: String| RefineError::Pair { pair: 0, message: format!("hold of weak directions: {m}") };
+    let hold_error = |m: rigcal_factors::directional_prior_se3::DirectionalPriorError| RefineError::Pair {
+        pair: 0,
+        message: format!("hold of weak directions: {m}"),
+    };
     if !hold_dirs_r.is_empty() {
         holds.push(
             DirectionalPriorSE3::new(EXTRINSIC_KEY, hold_at, &hold_dirs_r, settings.hold_rotation_std)

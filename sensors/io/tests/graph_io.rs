@@ -7,7 +7,7 @@ use rigcal_io::graph::g2o::{self, G2oError, NonPositiveDefinite};
 use std::path::Path;
 
 fn data(rel: &str) -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data").join(rel)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data").join(rel)
 }
 
 #[test]

@@ -386,10 +386,21 @@ fn chain<P: Copy>(
     ids.into_iter().map(|id| (id, pose[&id])).collect()
 }
 
+/// What [`to_string`] cannot write as g2o.
+#[derive(Clone, Debug, PartialEq, Eq, Error)]
+pub enum G2oWriteError {
+    /// A variable that is neither SE(3) nor SE(2).
+    #[error("variable {0} is neither SE3 nor SE2; g2o cannot hold it")]
+    Variable(Key),
+    /// A factor that is not a pose-graph edge (the factor's type name).
+    #[error("factor {0} is not a pose-graph edge; g2o cannot hold it")]
+    Factor(&'static str),
+}
+
 /// Writes a pose graph as g2o text: the vertices of `values` (in order), the edges of the
 /// between factors of `graph` with their information matrices (back in g2o order), and a `FIX`
 /// line for `fixed`.
-pub fn to_string(graph: &FactorGraph, values: &Values, fixed: &[Key]) -> Result<String, String> {
+pub fn to_string(graph: &FactorGraph, values: &Values, fixed: &[Key]) -> Result<String, G2oWriteError> {
     let mut s = String::new();
     for (k, v) in values.iter() {
         if let Some(p) = downcast::<SE3>(v) {
@@ -399,7 +410,7 @@ pub fn to_string(graph: &FactorGraph, values: &Values, fixed: &[Key]) -> Result<
         } else if let Some(p) = downcast::<SE2>(v) {
             writeln!(s, "VERTEX_SE2 {} {} {} {}", k.0, p.translation.x, p.translation.y, p.theta()).unwrap();
         } else {
-            return Err(format!("variable {k} is neither SE3 nor SE2; g2o cannot hold it"));
+            return Err(G2oWriteError::Variable(k));
         }
     }
     for f in graph.factors() {
@@ -436,7 +447,7 @@ pub fn to_string(graph: &FactorGraph, values: &Values, fixed: &[Key]) -> Result<
             }
             s.push('\n');
         } else {
-            return Err(format!("factor {} is not a pose-graph edge; g2o cannot hold it", f.type_name()));
+            return Err(G2oWriteError::Factor(f.type_name()));
         }
     }
     if !fixed.is_empty() {
