@@ -4,7 +4,7 @@ use super::InputError;
 use indicatif::{ProgressBar, ProgressStyle};
 use rigcal::calibrate::pipeline::{calibrate_trajectories, Mode, PipelineSettings, TimeOffsetMode};
 use rigcal::calibration_output::{write_files_atomically, CalibrationOutput};
-use rigcal_io::trajectory::{read_trajectory, TrajectoryFormat};
+use rigcal_io::trajectory::{read_trajectory_counted, DuplicateStamps, ReadOptions, TrajectoryFormat};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -40,6 +40,12 @@ pub struct Args {
     /// See `--lidar-frame`.
     #[arg(long, default_value = "camera")]
     pub camera_frame: String,
+    /// Repeated stamps in either file: `drop-identical` drops a repeat whose pose is exactly the
+    /// kept one (ORB-SLAM writes such lines) and refuses one with a different pose, `keep-first`
+    /// keeps the first pose of every repeat, `error` refuses any repeat. The summary says how many
+    /// were dropped.
+    #[arg(long, default_value = "drop-identical", value_name = "error|keep-first|drop-identical")]
+    pub duplicate_stamps: DuplicateStamps,
     /// The result file (written atomically: nothing is left on failure).
     #[arg(long, default_value = "calibration.json")]
     pub out: PathBuf,
@@ -143,8 +149,21 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .ok_or_else(|| input(format!("--out {}: expected a file name", a.out.display())))?
         .to_string();
     check_output_folder(&folder)?;
-    let lidar = read_trajectory(&a.lidar, a.format).map_err(InputError::from)?;
-    let camera = read_trajectory(&a.camera, a.format).map_err(InputError::from)?;
+    let options = ReadOptions { duplicate_stamps: a.duplicate_stamps, ..ReadOptions::default() };
+    let (lidar, lidar_repeats) = read_trajectory_counted(&a.lidar, a.format, &options).map_err(InputError::from)?;
+    let (camera, camera_repeats) = read_trajectory_counted(&a.camera, a.format, &options).map_err(InputError::from)?;
+    let mut repeats = Vec::new();
+    for (path, n) in [(&a.lidar, lidar_repeats), (&a.camera, camera_repeats)] {
+        if n > 0 {
+            let kept = if a.duplicate_stamps == DuplicateStamps::KeepFirst {
+                "the first pose of each kept"
+            } else {
+                "identical poses"
+            };
+            let line = format!("{}: dropped {n} repeated stamp(s) ({kept}; --duplicate-stamps)", path.display());
+            repeats.push(line);
+        }
+    }
     rigcal::interrupt::check()?;
     let settings =
         PipelineSettings { camera_metric: a.camera_metric, time_offset, mode, ..PipelineSettings::default() };
@@ -164,6 +183,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             anyhow::Error::new(e).context("calibration failed")
         }
     })?;
+    let mut result = result;
+    result.warnings.extend(repeats);
     let output = CalibrationOutput::new(vec![result.to_output(&a.lidar_frame, &a.camera_frame)])?;
     write_files_atomically(&folder, &[(name, output.to_json()?.into_bytes())])
         .map_err(|e| input(format!("output folder {}: writing {}: {e}", folder.display(), a.out.display())))?;

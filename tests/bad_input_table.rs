@@ -127,9 +127,13 @@ fn bad_trajectory_files() {
             vec!["zero_q.tum:10", "quaternion (qx qy qz qw) is zero"],
         ),
         (
+            // The stamp of line 3 with a different pose (an identical repeat is dropped).
             "duplicate.tum",
-            edit_line(3, &|_| second_line.clone()),
-            vec!["duplicate.tum:4", "repeats the stamp of line 3", "strictly increasing"],
+            edit_line(3, &|l: &str| {
+                let stamp = second_line.split_once(' ').unwrap().0;
+                format!("{stamp} {}", l.split_once(' ').unwrap().1)
+            }),
+            vec!["duplicate.tum:4", "repeats the stamp of line 3 with a different pose", "strictly increasing"],
         ),
         (
             "backwards.tum",

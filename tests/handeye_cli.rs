@@ -148,3 +148,67 @@ fn certificate_is_reported_with_the_feature() {
     assert!(c.rotation_to_final_deg < 0.5 && c.translation_to_final_m < 0.1, "{c:?}");
     assert!((c.scale / 1.8 - 1.0).abs() < 0.05, "{c:?}");
 }
+
+/// Repeats `line` of a TUM text (1-based data line), optionally with its position changed.
+fn with_repeat(text: &str, line: usize, shift_x: f64) -> String {
+    let mut out = String::new();
+    for (k, l) in text.lines().enumerate() {
+        out.push_str(l);
+        out.push('\n');
+        if k + 1 == line {
+            let mut fields: Vec<String> = l.split_whitespace().map(String::from).collect();
+            let x: f64 = fields[1].parse().unwrap();
+            fields[1] = format!("{}", x + shift_x);
+            out.push_str(&fields.join(" "));
+            out.push('\n');
+        }
+    }
+    out
+}
+
+#[test]
+fn repeated_stamps_are_dropped_when_identical_and_refused_otherwise() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("calib")).unwrap();
+    let s = Scenario { scale: 1.7, ..Scenario::handheld(8) };
+    let (lidar, camera) = s.generate();
+    write(dir.path(), "lidar.tum", &lidar);
+    let camera_text = write_tum(&camera);
+    let lines = camera_text.lines().filter(|l| !l.starts_with('#')).count();
+    // ORB-SLAM style: three exact repeats in the camera file.
+    let header = camera_text.lines().take_while(|l| l.starts_with('#')).count();
+    let mut repeated = camera_text.clone();
+    for at in [100, 400, 700] {
+        repeated = with_repeat(&repeated, header + at, 0.0);
+    }
+    std::fs::write(dir.path().join("camera_repeats.tum"), &repeated).unwrap();
+    let (code, stdout, stderr) = handeye(dir.path(), "lidar.tum", "camera_repeats.tum", &[]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("camera_repeats.tum: dropped 3 repeated stamp(s) (identical poses"), "{stdout}");
+    let out: CalibrationOutput =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("calib/calibration.json")).unwrap()).unwrap();
+    let warnings = &out.extrinsics[0].estimation.as_ref().unwrap().warnings;
+    assert!(warnings.iter().any(|w| w.contains("dropped 3 repeated stamp(s)")), "{warnings:?}");
+    assert!(lines > 700);
+    // `--duplicate-stamps error` refuses them, naming the file and line; nothing is written.
+    std::fs::remove_file(dir.path().join("calib/calibration.json")).unwrap();
+    let (code, _, stderr) = handeye(dir.path(), "lidar.tum", "camera_repeats.tum", &["--duplicate-stamps", "error"]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("camera_repeats.tum") && stderr.contains("repeats the stamp of line"), "{stderr}");
+    assert!(stderr.contains("with the same pose") && stderr.contains("--duplicate-stamps keep-first"), "{stderr}");
+    assert!(!dir.path().join("calib/calibration.json").exists());
+    // A repeat with a different pose is refused by default and kept-first on request.
+    let conflicting = with_repeat(&camera_text, header + 300, 0.01);
+    std::fs::write(dir.path().join("camera_conflict.tum"), conflicting).unwrap();
+    let (code, _, stderr) = handeye(dir.path(), "lidar.tum", "camera_conflict.tum", &[]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("with a different pose"), "{stderr}");
+    let (code, stdout, stderr) =
+        handeye(dir.path(), "lidar.tum", "camera_conflict.tum", &["--duplicate-stamps", "keep-first"]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("dropped 1 repeated stamp(s) (the first pose of each kept"), "{stdout}");
+    // A value that is not a policy is clap's usage error.
+    let (code, _, stderr) = handeye(dir.path(), "lidar.tum", "camera_repeats.tum", &["--duplicate-stamps", "first"]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("expected error, keep-first or drop-identical"), "{stderr}");
+}

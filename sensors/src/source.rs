@@ -28,8 +28,10 @@ pub enum DuplicatePolicy {
     /// A repeated stamp is an error naming both lines.
     #[default]
     Error,
-    /// Exact repeats are dropped, the first pose kept.
+    /// Repeats are dropped, the first pose kept.
     KeepFirst,
+    /// Repeats with exactly the same pose are dropped; one with a different pose is an error.
+    DropIdentical,
 }
 
 /// A trajectory source; see the module documentation.
@@ -170,6 +172,7 @@ impl TrajectorySource {
                 duplicate_stamps: match self.duplicate_stamps {
                     DuplicatePolicy::Error => DuplicateStamps::Error,
                     DuplicatePolicy::KeepFirst => DuplicateStamps::KeepFirst,
+                    DuplicatePolicy::DropIdentical => DuplicateStamps::DropIdentical,
                 },
                 ..ReadOptions::default()
             };

@@ -172,6 +172,15 @@ pub fn parse_csv(text: &str, source: &Path) -> Result<Trajectory, ReadError> {
 
 /// Parses CSV text with `options` (`csv` and `duplicate_stamps` apply).
 pub fn parse_csv_with(text: &str, source: &Path, options: &ReadOptions) -> Result<Trajectory, ReadError> {
+    parse_csv_counted(text, source, options).map(|(t, _)| t)
+}
+
+/// [`parse_csv_with`], with the number of repeated stamps dropped ([`super::DuplicateStamps`]).
+pub(crate) fn parse_csv_counted(
+    text: &str,
+    source: &Path,
+    options: &ReadOptions,
+) -> Result<(Trajectory, usize), ReadError> {
     let mut lines =
         text::strip_bom(text).lines().enumerate().map(|(i, l)| (i + 1, l.trim())).filter(|(_, l)| !l.is_empty());
     let Some((header_line, header)) = lines.next() else {
@@ -209,7 +218,7 @@ pub fn parse_csv_with(text: &str, source: &Path, options: &ReadOptions) -> Resul
         let rotation = text::rotation_from_quaternion(source, line, &names, q)?;
         sink.push(line, t, SE3::new(rotation, position))?;
     }
-    sink.finish(source)
+    sink.finish_counted(source)
 }
 
 /// Reads a CSV file with default [`ReadOptions`].

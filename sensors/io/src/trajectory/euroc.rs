@@ -56,6 +56,15 @@ pub fn parse_euroc(text: &str, source: &Path) -> Result<Trajectory, ReadError> {
 
 /// [`parse_euroc`] with `options` (`duplicate_stamps` applies).
 pub fn parse_euroc_with(text: &str, source: &Path, options: &ReadOptions) -> Result<Trajectory, ReadError> {
+    parse_euroc_counted(text, source, options).map(|(t, _)| t)
+}
+
+/// [`parse_euroc_with`], with the number of repeated stamps dropped ([`super::DuplicateStamps`]).
+pub(crate) fn parse_euroc_counted(
+    text: &str,
+    source: &Path,
+    options: &ReadOptions,
+) -> Result<(Trajectory, usize), ReadError> {
     let unit = stamp_unit(text);
     let stamp_name = format!("timestamp [{}]", unit.name());
     let mut sink = PoseSink::new(source, options.duplicate_stamps);
@@ -84,7 +93,7 @@ pub fn parse_euroc_with(text: &str, source: &Path, options: &ReadOptions) -> Res
         let rotation = text::rotation_from_quaternion(source, line, "q_RS_w q_RS_x q_RS_y q_RS_z", [qw, qx, qy, qz])?;
         sink.push(line, t, SE3::new(rotation, Vector3::new(x, y, z)))?;
     }
-    sink.finish(source)
+    sink.finish_counted(source)
 }
 
 /// Reads a EuRoC CSV file (strict defaults).

@@ -137,15 +137,25 @@ pub fn read_trajectory_with(
     format: Option<TrajectoryFormat>,
     options: &ReadOptions,
 ) -> Result<Trajectory, ReadError> {
+    read_trajectory_counted(path, format, options).map(|(t, _)| t)
+}
+
+/// [`read_trajectory_with`], with the number of repeated stamps the reader dropped
+/// ([`ReadOptions::duplicate_stamps`]), for a summary to report.
+pub fn read_trajectory_counted(
+    path: &Path,
+    format: Option<TrajectoryFormat>,
+    options: &ReadOptions,
+) -> Result<(Trajectory, usize), ReadError> {
     let content = read_text(path)?;
     let format = match format {
         Some(f) => f,
         None => detect(path, &content)?,
     };
     match format {
-        TrajectoryFormat::Tum => tum::parse_tum_with(&content, path, options),
-        TrajectoryFormat::Euroc => euroc::parse_euroc_with(&content, path, options),
-        TrajectoryFormat::Csv => csv::parse_csv_with(&content, path, options),
-        TrajectoryFormat::Kitti => kitti::read_kitti_with(path, None, options),
+        TrajectoryFormat::Tum => tum::parse_tum_counted(&content, path, options),
+        TrajectoryFormat::Euroc => euroc::parse_euroc_counted(&content, path, options),
+        TrajectoryFormat::Csv => csv::parse_csv_counted(&content, path, options),
+        TrajectoryFormat::Kitti => kitti::read_kitti_counted(path, None, options),
     }
 }

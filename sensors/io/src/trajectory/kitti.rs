@@ -92,6 +92,17 @@ pub fn parse_kitti_with(
     times_source: &Path,
     options: &ReadOptions,
 ) -> Result<Trajectory, ReadError> {
+    parse_kitti_counted(poses, poses_source, times, times_source, options).map(|(t, _)| t)
+}
+
+/// [`parse_kitti_with`], with the number of repeated stamps dropped ([`super::DuplicateStamps`]).
+pub(crate) fn parse_kitti_counted(
+    poses: &str,
+    poses_source: &Path,
+    times: &str,
+    times_source: &Path,
+    options: &ReadOptions,
+) -> Result<(Trajectory, usize), ReadError> {
     let poses = parse_poses(poses, poses_source)?;
     let stamps = parse_times(times, times_source)?;
     match poses.len().cmp(&stamps.len()) {
@@ -123,7 +134,7 @@ pub fn parse_kitti_with(
     for ((line, stamp), (_, pose)) in stamps.into_iter().zip(poses) {
         sink.push(line, stamp, pose)?;
     }
-    sink.finish(poses_source)
+    sink.finish_counted(poses_source)
 }
 
 /// Parses KITTI poses without a times file: pose `k` gets stamp `k · period` seconds.
@@ -165,6 +176,15 @@ pub fn read_kitti_with(
     times_path: Option<&Path>,
     options: &ReadOptions,
 ) -> Result<Trajectory, ReadError> {
+    read_kitti_counted(poses_path, times_path, options).map(|(t, _)| t)
+}
+
+/// [`read_kitti_with`], with the number of repeated stamps dropped ([`super::DuplicateStamps`]).
+pub(crate) fn read_kitti_counted(
+    poses_path: &Path,
+    times_path: Option<&Path>,
+    options: &ReadOptions,
+) -> Result<(Trajectory, usize), ReadError> {
     let poses = read_text(poses_path)?;
     let times_path = match times_path {
         Some(p) => Some(p.to_path_buf()),
@@ -173,9 +193,9 @@ pub fn read_kitti_with(
     match (times_path, options.kitti_period) {
         (Some(times_path), _) => {
             let times = read_text(&times_path)?;
-            parse_kitti_with(&poses, poses_path, &times, &times_path, options)
+            parse_kitti_counted(&poses, poses_path, &times, &times_path, options)
         }
-        (None, Some(period)) => parse_kitti_with_period(&poses, poses_path, period),
+        (None, Some(period)) => parse_kitti_with_period(&poses, poses_path, period).map(|t| (t, 0)),
         (None, None) => {
             let stem = poses_path.file_stem().and_then(|s| s.to_str()).unwrap_or("poses");
             Err(ReadError::in_file(

@@ -43,7 +43,7 @@ pub mod tum;
 
 pub use csv::{parse_csv, parse_csv_with, read_csv, read_csv_with, CsvOptions};
 pub use euroc::{parse_euroc, parse_euroc_with, read_euroc, read_euroc_with, write_euroc};
-pub use format::{detect, read_trajectory, read_trajectory_with, TrajectoryFormat};
+pub use format::{detect, read_trajectory, read_trajectory_counted, read_trajectory_with, TrajectoryFormat};
 pub use kitti::{
     find_kitti_times, parse_kitti, parse_kitti_with, parse_kitti_with_period, read_kitti, read_kitti_with, write_kitti,
     write_kitti_times,

@@ -48,6 +48,31 @@ pub enum DuplicateStamps {
     /// `1311868229.5760` on lines 10862 and 10863, from 4-decimal stamps; evo's EuRoC estimate
     /// `V102.txt` repeats four stamps). A stamp *before* the previous one is still an error.
     KeepFirst,
+    /// Drop a repeated stamp only when its pose is exactly the kept one (ORB-SLAM writes such
+    /// repeats); a repeat with a different pose is an error naming both lines.
+    DropIdentical,
+}
+
+impl std::str::FromStr for DuplicateStamps {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "error" => Ok(DuplicateStamps::Error),
+            "keep-first" => Ok(DuplicateStamps::KeepFirst),
+            "drop-identical" => Ok(DuplicateStamps::DropIdentical),
+            _ => Err(format!("expected error, keep-first or drop-identical, got `{s}`")),
+        }
+    }
+}
+
+impl std::fmt::Display for DuplicateStamps {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            DuplicateStamps::Error => "error",
+            DuplicateStamps::KeepFirst => "keep-first",
+            DuplicateStamps::DropIdentical => "drop-identical",
+        })
+    }
 }
 
 /// Units of a time column.
@@ -232,27 +257,39 @@ pub(crate) struct PoseSink<'a> {
     stamps: Vec<f64>,
     poses: Vec<SE3>,
     last: Option<(usize, f64)>,
+    dropped: usize,
 }
 
 impl<'a> PoseSink<'a> {
     /// An empty sink; errors name `source` (the file whose lines the stamps are on).
     pub(crate) fn new(source: &'a Path, duplicates: DuplicateStamps) -> Self {
-        Self { source, duplicates, stamps: Vec::new(), poses: Vec::new(), last: None }
+        Self { source, duplicates, stamps: Vec::new(), poses: Vec::new(), last: None, dropped: 0 }
     }
 
     /// Adds the pose of `line` at `stamp` (seconds).
     pub(crate) fn push(&mut self, line: usize, stamp: f64, pose: SE3) -> Result<(), ReadError> {
         if let Some((last_line, last_stamp)) = self.last {
             if stamp == last_stamp {
-                if self.duplicates == DuplicateStamps::KeepFirst {
-                    return Ok(());
+                let identical = self.poses.last() == Some(&pose);
+                match self.duplicates {
+                    DuplicateStamps::KeepFirst => {
+                        self.dropped += 1;
+                        return Ok(());
+                    }
+                    DuplicateStamps::DropIdentical if identical => {
+                        self.dropped += 1;
+                        return Ok(());
+                    }
+                    DuplicateStamps::DropIdentical | DuplicateStamps::Error => {}
                 }
+                let what = if identical { "with the same pose" } else { "with a different pose" };
                 return Err(ReadError::at_line(
                     self.source,
                     line,
                     format!(
-                        "stamp {stamp} repeats the stamp of line {last_line}: expected strictly increasing stamps \
-                         (to drop exact repeats: `duplicate_stamps = \"keep-first\"` in the config's trajectory source)"
+                        "stamp {stamp} repeats the stamp of line {last_line} {what}: expected strictly increasing \
+                         stamps (to keep the first of each repeat: `--duplicate-stamps keep-first`, or \
+                         `duplicate_stamps = \"keep-first\"` in the config's trajectory source)"
                     ),
                 ));
             }
@@ -274,10 +311,15 @@ impl<'a> PoseSink<'a> {
 
     /// The trajectory; an error if no pose was added. `file` is the file named in that error.
     pub(crate) fn finish(self, file: &Path) -> Result<Trajectory, ReadError> {
+        self.finish_counted(file).map(|(t, _)| t)
+    }
+
+    /// [`PoseSink::finish`], with the number of repeated stamps dropped.
+    pub(crate) fn finish_counted(self, file: &Path) -> Result<(Trajectory, usize), ReadError> {
         if self.stamps.is_empty() {
             return Err(ReadError::in_file(file, "no poses: expected at least one data line"));
         }
-        Ok(Trajectory { stamps: self.stamps, poses: self.poses, ..Trajectory::default() })
+        Ok((Trajectory { stamps: self.stamps, poses: self.poses, ..Trajectory::default() }, self.dropped))
     }
 }
 

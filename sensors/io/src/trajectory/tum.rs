@@ -35,6 +35,15 @@ pub fn parse_tum(text: &str, source: &Path) -> Result<Trajectory, ReadError> {
 
 /// Parses TUM text with `options` (only `duplicate_stamps` applies).
 pub fn parse_tum_with(text: &str, source: &Path, options: &ReadOptions) -> Result<Trajectory, ReadError> {
+    parse_tum_counted(text, source, options).map(|(t, _)| t)
+}
+
+/// [`parse_tum_with`], with the number of repeated stamps dropped ([`super::DuplicateStamps`]).
+pub(crate) fn parse_tum_counted(
+    text: &str,
+    source: &Path,
+    options: &ReadOptions,
+) -> Result<(Trajectory, usize), ReadError> {
     let mut sink = PoseSink::new(source, options.duplicate_stamps);
     let names = TUM_COLUMNS.join(" ");
     for (line, content) in text::data_lines(text) {
@@ -48,7 +57,7 @@ pub fn parse_tum_with(text: &str, source: &Path, options: &ReadOptions) -> Resul
         let rotation = text::rotation_from_quaternion(source, line, "qx qy qz qw", [qw, qx, qy, qz])?;
         sink.push(line, t, SE3::new(rotation, Vector3::new(x, y, z)))?;
     }
-    sink.finish(source)
+    sink.finish_counted(source)
 }
 
 /// Reads a TUM file (strict defaults).
