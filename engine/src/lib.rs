@@ -11,7 +11,8 @@
 //! with a sparse Cholesky (faer) whose symbolic analysis is done once per problem, the
 //! Levenberg-Marquardt, Gauss-Newton and Powell-dogleg minimizers, marginal covariances, and
 //! the estimation of noise variance factors per group of factors from the data
-//! ([`variance_components`]).
+//! ([`variance_components`]) and of additive covariance components from residuals
+//! ([`covariance_components`]: white jitter against random walk, say).
 //!
 //! What it is not for: it knows nothing of sensors, file formats or calibration; those live in
 //! `rigcal-factors`, `rigcal-sensors` and `rigcal`.
@@ -21,6 +22,7 @@
 //! `x ⊕ x.local(y) = y`, and the cost is GTSAM's `error`: `0.5 Σ ρ(‖whitened residual‖²)`.
 
 pub mod covariance;
+pub mod covariance_components;
 pub mod error;
 pub mod factor;
 pub mod factor_core;
@@ -41,6 +43,10 @@ pub mod variable;
 pub mod variance_components;
 
 pub use covariance::MarginalCovariance;
+pub use covariance_components::{
+    estimate_covariance_components, ComponentEstimate, ComponentObservation, CovarianceComponentError,
+    CovarianceComponentOptions,
+};
 pub use error::EngineError;
 pub use factor::{Factor, FactorError};
 pub use factor_core::FactorCore;

@@ -121,6 +121,18 @@ impl MeasuredMotion {
     }
 }
 
+/// A hand-eye residual and its Jacobians with respect to the two motions' noise
+/// ([`HandEyeFactor::noise_linearization`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NoiseLinearization {
+    /// `r = Log((X B̃)⁻¹ A X)`.
+    pub residual: Vector6<f64>,
+    /// `∂r/∂n_A` (`A ← A Exp(n_A)`).
+    pub lidar_jacobian: Matrix6<f64>,
+    /// `∂r/∂n_B` (`B ← B Exp(n_B)`, translation in camera units).
+    pub camera_jacobian: Matrix6<f64>,
+}
+
 /// The estimate at which a [`HandEyeFactor`]'s noise is propagated.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct HandEyeReference {
@@ -456,12 +468,27 @@ impl HandEyeFactor {
     }
 
     fn propagate(&self, reference: &HandEyeReference) -> Result<NoiseModel, CalibrationInputError> {
-        let lin = self.linearize(&reference.extrinsic, reference.scale, reference.time_offset)?;
-        let ja = lin.jr_inv * reference.extrinsic.inverse().adjoint();
-        let jb = -lin.jr_inv * lin.e.inverse().adjoint() * unscale_tangent(lin.s);
+        let n = self.noise_linearization(reference)?;
+        let (ja, jb) = (n.lidar_jacobian, n.camera_jacobian);
         let cov =
             symmetrize6(&(ja * self.lidar_covariance * ja.transpose() + jb * self.camera_covariance * jb.transpose()));
         noise_from_covariance6("propagated hand-eye residual covariance", &cov)
+    }
+
+    /// The residual at `reference` and its Jacobians with respect to the motions' noise,
+    /// `J_A = ∂r/∂n_A` and `J_B = ∂r/∂n_B` (module documentation): what a noise model needs to
+    /// say how a motion's covariance enters the residual, e.g. to estimate that noise from the
+    /// residuals.
+    pub fn noise_linearization(
+        &self,
+        reference: &HandEyeReference,
+    ) -> Result<NoiseLinearization, CalibrationInputError> {
+        let lin = self.linearize(&reference.extrinsic, reference.scale, reference.time_offset)?;
+        Ok(NoiseLinearization {
+            residual: lin.r,
+            lidar_jacobian: lin.jr_inv * reference.extrinsic.inverse().adjoint(),
+            camera_jacobian: -lin.jr_inv * lin.e.inverse().adjoint() * unscale_tangent(lin.s),
+        })
     }
 }
 
@@ -718,6 +745,45 @@ mod tests {
         .unwrap();
         f.evaluate(&[&x], &mut r, None).unwrap();
         assert!(r.iter().all(|v| v.abs() < 1e-9), "{r:?}");
+    }
+
+    /// `J_A`, `J_B` against central differences of the residual in the motions' noise.
+    #[test]
+    fn noise_jacobians_match_central_differences() {
+        let mut rng = StdRng::seed_from_u64(41);
+        let (kx, ks) = (Key::symbol('x', 0), Key::symbol('s', 0));
+        for _ in 0..20 {
+            let x = random_pose(&mut rng, 2.0, 0.5);
+            let a = random_pose(&mut rng, 0.8, 1.0);
+            let s = rng.random_range(0.3..3.0);
+            let b =
+                scale_translation(&x.inverse().compose(&a).compose(&x), s).compose(&random_pose(&mut rng, 0.05, 0.05));
+            let reference = HandEyeReference::new(x, s, 0.0);
+            let residual = |a: SE3, b: SE3| {
+                let f = HandEyeFactor::with_scale(
+                    kx,
+                    ks,
+                    MeasuredMotion::new(a, Matrix6::identity()),
+                    MeasuredMotion::new(b, Matrix6::identity()),
+                    reference,
+                )
+                .unwrap();
+                f.noise_linearization(&reference).unwrap()
+            };
+            let n = residual(a, b);
+            let h = 1e-6;
+            for k in 0..6 {
+                let e = Vector6::from_fn(|i, _| if i == k { h } else { 0.0 });
+                let da = (residual(a.compose(&SE3::exp(&e)), b).residual
+                    - residual(a.compose(&SE3::exp(&-e)), b).residual)
+                    / (2.0 * h);
+                let db = (residual(a, b.compose(&SE3::exp(&e))).residual
+                    - residual(a, b.compose(&SE3::exp(&-e))).residual)
+                    / (2.0 * h);
+                assert!((da - n.lidar_jacobian.column(k)).norm() < 1e-6, "J_A column {k}");
+                assert!((db - n.camera_jacobian.column(k)).norm() < 1e-6, "J_B column {k}");
+            }
+        }
     }
 
     #[test]

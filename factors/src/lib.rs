@@ -42,7 +42,7 @@ pub use between_se2::BetweenSE2;
 pub use between_se3::BetweenSE3;
 pub use board_pnp::{solve_board_pose, BoardPnpFactor, BoardPose, BoardTarget};
 pub use camera_model::{CameraModel, Distortion, DistortionKind};
-pub use hand_eye::{HandEyeFactor, HandEyeReference, MeasuredMotion};
+pub use hand_eye::{HandEyeFactor, HandEyeReference, MeasuredMotion, NoiseLinearization};
 pub use imu_bias_random_walk::ImuBiasRandomWalk;
 pub use imu_factor::{ImuFactor, ImuFactorWithExtrinsic};
 pub use imu_preintegration::{ImuError, ImuParams, NavState, PreintegratedImu};

@@ -1,0 +1,338 @@
+//! Additive covariance components estimated from residuals: the noise of a measurement is a
+//! known part plus a non-negative combination of known shapes, and the combination's weights
+//! are estimated from the data.
+//!
+//! # Model
+//!
+//! Observation `i` has a residual `r_i ∈ ℝ^{m_i}` (evaluated at the least-squares solution of
+//! some parameters `p`, with Jacobian `J_i = ∂r_i/∂p`) whose covariance is
+//!
+//! ```text
+//! Σ_i(θ) = F_i + Σ_k θ_k Q_ik,      θ_k ≥ 0
+//! ```
+//!
+//! with `F_i` known (may be zero) and `Q_ik` the unit-variance shape of component `k` in
+//! observation `i` (zero when `k` does not act on `i`). Example: the hand-eye residual of a
+//! motion pair over `T` seconds under a trajectory noise model with per-pose jitter and a random
+//! walk, where `Q_i,jitter` is the jitter of both poses propagated into the residual and
+//! `Q_i,walk` the walk over `T`, so that pairs of different lengths tell the two apart.
+//! Observations are assumed independent; where they are not (overlapping pairs), the estimate is
+//! a composite-likelihood one: still consistent (each term's marginal is right), with standard
+//! errors that are too small by the overlap.
+//!
+//! # Estimator (REML score equations, solved by a multiplicative fixed point)
+//!
+//! The restricted log-likelihood's score for `θ_k` vanishes when
+//!
+//! ```text
+//! Σ_i r_iᵀ W_i Q_ik W_i r_i  =  Σ_i tr(W_i Q_ik) − tr(H⁻¹ Σ_i J_iᵀ W_i Q_ik W_i J_i)
+//!        (num_k)                            (den_k: the redundancy of component k)
+//! W_i = Σ_i(θ)⁻¹,   H = Σ_i J_iᵀ W_i J_i
+//! ```
+//!
+//! (Koch 1999, ch. 3.6; the second term of `den_k` is the share of component `k` the fitted
+//! parameters absorb; without Jacobians it is left out, which is the maximum-likelihood
+//! equation). The iteration `θ_k ← θ_k · num_k / den_k` keeps every `θ_k` positive, has the
+//! score equations as its fixed point and, with one component, `F = 0` and `Q_i = I`, gives in
+//! one step the classical a-posteriori variance factor `rᵀr / (m − u)`. It stops when every
+//! relative change is below `tolerance`. Each `θ_k` is kept at or above `floors[k]` (a
+//! component that explains nothing would otherwise go to 0 only asymptotically, and an exact
+//! fit would make `Σ_i` singular).
+//!
+//! # What the data determine
+//!
+//! The (expected) Fisher information of `θ` is `I_kl = ½ Σ_i tr(W_i Q_ik W_i Q_il)`; its
+//! (pseudo-)inverse gives the standard errors of the components and of their combinations
+//! ([`ComponentEstimate::standard_error_of`]). Components whose shapes are (nearly)
+//! proportional in every observation (LiDAR against camera jitter when both enter a residual the
+//! same way) are not determined separately: the information is singular along their
+//! difference, their split stays near the initial ratio, while their sum is determined. A
+//! combination `cᵀθ` is estimable when `c` lies in the range of the information (singular
+//! values below `1e-9` of the largest count as zero); it is reported as **determined** when it
+//! is estimable and its standard error is below half its value. Components at their floor are
+//! left out of the information (they are not estimated).
+
+use nalgebra::{DMatrix, DVector};
+
+/// One observation of [`estimate_covariance_components`].
+#[derive(Clone, Debug)]
+pub struct ComponentObservation {
+    /// The residual `r_i` at the solution.
+    pub residual: DVector<f64>,
+    /// The known part `F_i` of its covariance (`None`: zero).
+    pub known: Option<DMatrix<f64>>,
+    /// `(k, Q_ik)`: the unit shape of each component acting on this observation.
+    pub components: Vec<(usize, DMatrix<f64>)>,
+    /// `J_i = ∂r_i/∂p` for the redundancy correction (`None`: not corrected).
+    pub jacobian: Option<DMatrix<f64>>,
+}
+
+/// Settings of [`estimate_covariance_components`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct CovarianceComponentOptions {
+    /// Most fixed-point updates.
+    pub max_iterations: usize,
+    /// Stop when every `|θ_new / θ_old − 1|` is below this.
+    pub tolerance: f64,
+}
+
+impl Default for CovarianceComponentOptions {
+    fn default() -> Self {
+        Self { max_iterations: 200, tolerance: 1e-6 }
+    }
+}
+
+/// The estimated components.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ComponentEstimate {
+    /// `θ_k`, in the units of the shapes (variances when the shapes are unit covariances).
+    pub variances: Vec<f64>,
+    /// Standard error of each `θ_k` from the Fisher information (∞ where it is singular).
+    pub standard_errors: Vec<f64>,
+    /// Whether the data determine `θ_k` (module documentation).
+    pub determined: Vec<bool>,
+    /// Components held at their floor at the end.
+    pub at_floor: Vec<bool>,
+    /// `θ_k den_k`: the redundancy of each component at the solution (rows' worth of χ² it
+    /// is expected to explain; `m − u` for a single component).
+    pub redundancy: Vec<f64>,
+    /// The pseudo-inverse of the Fisher information of the components not at their floor
+    /// (zero rows and columns for those at it), and the projector onto its range.
+    inverse_information: DMatrix<f64>,
+    range_projector: DMatrix<f64>,
+    /// Fixed-point updates made.
+    pub iterations: usize,
+    /// Whether the tolerance was reached.
+    pub converged: bool,
+}
+
+/// Why the components could not be estimated.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum CovarianceComponentError {
+    /// The inputs disagree in size or are not finite.
+    #[error("covariance components: observation {observation}: {message}")]
+    BadObservation {
+        /// The observation.
+        observation: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// The initial values or floors are unusable.
+    #[error("covariance components: {0}")]
+    BadSettings(String),
+    /// A covariance `Σ_i(θ)` is not positive definite.
+    #[error("covariance components: the covariance of observation {0} is not positive definite")]
+    Singular(usize),
+}
+
+fn check(obs: &[ComponentObservation], n: usize) -> Result<Option<usize>, CovarianceComponentError> {
+    let mut params = None;
+    for (i, o) in obs.iter().enumerate() {
+        let bad = |message: String| CovarianceComponentError::BadObservation { observation: i, message };
+        let m = o.residual.len();
+        if o.residual.iter().any(|v| !v.is_finite()) {
+            return Err(bad("the residual is not finite".into()));
+        }
+        if let Some(f) = &o.known {
+            if f.shape() != (m, m) || f.iter().any(|v| !v.is_finite()) {
+                return Err(bad(format!("the known covariance must be a finite {m}×{m} matrix")));
+            }
+        }
+        for (k, q) in &o.components {
+            if *k >= n {
+                return Err(bad(format!("component {k}, but only {n} are estimated")));
+            }
+            if q.shape() != (m, m) || q.iter().any(|v| !v.is_finite()) {
+                return Err(bad(format!("the shape of component {k} must be a finite {m}×{m} matrix")));
+            }
+        }
+        if let Some(j) = &o.jacobian {
+            if j.nrows() != m || j.iter().any(|v| !v.is_finite()) {
+                return Err(bad(format!("the Jacobian must be a finite matrix with {m} rows")));
+            }
+            match params {
+                None => params = Some(j.ncols()),
+                Some(u) if u != j.ncols() => {
+                    return Err(bad(format!("the Jacobian has {} columns, the others {u}", j.ncols())))
+                }
+                Some(_) => {}
+            }
+        }
+    }
+    Ok(params)
+}
+
+/// `W_i = Σ_i(θ)⁻¹` of every observation.
+fn weights(obs: &[ComponentObservation], theta: &[f64]) -> Result<Vec<DMatrix<f64>>, CovarianceComponentError> {
+    obs.iter()
+        .enumerate()
+        .map(|(i, o)| {
+            let m = o.residual.len();
+            let mut s = o.known.clone().unwrap_or_else(|| DMatrix::zeros(m, m));
+            for (k, q) in &o.components {
+                s += q * theta[*k];
+            }
+            let s = (&s + s.transpose()) * 0.5;
+            s.cholesky().map(|c| c.inverse()).ok_or(CovarianceComponentError::Singular(i))
+        })
+        .collect()
+}
+
+/// Estimates `θ` from `observations`, starting at `initial` (> 0) and kept at or above
+/// `floors` (≥ 0, one per component); see the module documentation.
+pub fn estimate_covariance_components(
+    observations: &[ComponentObservation],
+    initial: &[f64],
+    floors: &[f64],
+    options: &CovarianceComponentOptions,
+) -> Result<ComponentEstimate, CovarianceComponentError> {
+    let n = initial.len();
+    if n == 0 || floors.len() != n {
+        return Err(CovarianceComponentError::BadSettings(format!(
+            "{n} initial values and {} floors: expected one of each per component, at least one",
+            floors.len()
+        )));
+    }
+    if let Some(k) = (0..n).find(|&k| !(initial[k].is_finite() && initial[k] > 0.0)) {
+        return Err(CovarianceComponentError::BadSettings(format!(
+            "initial value of component {k} is {}: expected a finite value > 0",
+            initial[k]
+        )));
+    }
+    if let Some(k) = (0..n).find(|&k| !(floors[k].is_finite() && floors[k] >= 0.0)) {
+        return Err(CovarianceComponentError::BadSettings(format!(
+            "floor of component {k} is {}: expected a finite value ≥ 0",
+            floors[k]
+        )));
+    }
+    let params = check(observations, n)?;
+    let mut theta: Vec<f64> = initial.iter().zip(floors).map(|(t, f)| t.max(*f)).collect();
+    let mut iterations = 0;
+    let mut converged = false;
+    let mut den = vec![0.0; n];
+    for _ in 0..options.max_iterations {
+        iterations += 1;
+        let w = weights(observations, &theta)?;
+        let mut num = vec![0.0; n];
+        den = vec![0.0; n];
+        // Σ_i J_iᵀ W_i J_i and, per component, Σ_i J_iᵀ W_i Q_ik W_i J_i.
+        let u = params.unwrap_or(0);
+        let mut h = DMatrix::zeros(u, u);
+        let mut g: Vec<DMatrix<f64>> = vec![DMatrix::zeros(u, u); n];
+        for (o, wi) in observations.iter().zip(&w) {
+            let wr = wi * &o.residual;
+            if let Some(j) = &o.jacobian {
+                h += j.transpose() * wi * j;
+            }
+            for (k, q) in &o.components {
+                let wq = wi * q;
+                num[*k] += wr.dot(&(q * &wr));
+                den[*k] += wq.trace();
+                if let Some(j) = &o.jacobian {
+                    let wj = wi * j;
+                    g[*k] += wj.transpose() * q * &wj;
+                }
+            }
+        }
+        if u > 0 {
+            if let Some(hinv) = h.clone().cholesky().map(|c| c.inverse()) {
+                for k in 0..n {
+                    den[k] -= (&hinv * &g[k]).trace();
+                }
+            }
+        }
+        // The redundancy of each component at the current weights (`den_k θ_k`: the expected
+        // χ² share, in rows).
+        let redundancy_now: Vec<f64> = (0..n).map(|k| den[k] * theta[k]).collect();
+        let mut largest_change = 0.0f64;
+        for k in 0..n {
+            if den[k] <= 1e-12 * (1.0 + num[k].abs()) {
+                // The component has no redundancy left: keep it.
+                continue;
+            }
+            let new = (theta[k] * num[k] / den[k]).max(floors[k]);
+            largest_change = largest_change.max((new / theta[k] - 1.0).abs());
+            theta[k] = new;
+        }
+        den = redundancy_now;
+        if largest_change < options.tolerance {
+            converged = true;
+            break;
+        }
+    }
+    // Fisher information of θ at the solution.
+    let w = weights(observations, &theta)?;
+    let mut fisher = DMatrix::zeros(n, n);
+    for (o, wi) in observations.iter().zip(&w) {
+        let wq: Vec<(usize, DMatrix<f64>)> = o.components.iter().map(|(k, q)| (*k, wi * q)).collect();
+        for (k, a) in &wq {
+            for (l, b) in &wq {
+                fisher[(*k, *l)] += 0.5 * (a * b).trace();
+            }
+        }
+    }
+    let at_floor: Vec<bool> = (0..n).map(|k| theta[k] <= floors[k] * (1.0 + 1e-9)).collect();
+    // The information of the components not at their floor, its pseudo-inverse and range.
+    let free: Vec<usize> = (0..n).filter(|&k| !at_floor[k]).collect();
+    let sub: DMatrix<f64> = DMatrix::from_fn(free.len(), free.len(), |a, b| fisher[(free[a], free[b])]);
+    let mut inverse_information = DMatrix::zeros(n, n);
+    let mut range_projector = DMatrix::zeros(n, n);
+    if !free.is_empty() && sub.iter().all(|v| v.is_finite()) {
+        let svd = sub.svd(true, true);
+        if let (Some(u), Some(_)) = (&svd.u, &svd.v_t) {
+            let largest = svd.singular_values.max();
+            for (c, &s) in svd.singular_values.iter().enumerate() {
+                if s > 1e-9 * largest && s > 0.0 {
+                    let uc = u.column(c);
+                    for (a, &ka) in free.iter().enumerate() {
+                        for (b, &kb) in free.iter().enumerate() {
+                            inverse_information[(ka, kb)] += uc[a] * uc[b] / s;
+                            range_projector[(ka, kb)] += uc[a] * uc[b];
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let mut estimate = ComponentEstimate {
+        variances: theta,
+        standard_errors: vec![f64::INFINITY; n],
+        determined: vec![false; n],
+        at_floor,
+        redundancy: den,
+        inverse_information,
+        range_projector,
+        iterations,
+        converged,
+    };
+    for k in 0..n {
+        let mut unit = vec![0.0; n];
+        unit[k] = 1.0;
+        if let Some(se) = estimate.standard_error_of(&unit) {
+            estimate.standard_errors[k] = se;
+            estimate.determined[k] = se < 0.5 * estimate.variances[k];
+        }
+    }
+    Ok(estimate)
+}
+
+impl ComponentEstimate {
+    /// The standard error of `Σ_k c_k θ_k` (components at their floor count as known), or
+    /// `None` when the data do not determine that combination (it has a part outside the range
+    /// of the information) or `c` has the wrong length.
+    pub fn standard_error_of(&self, c: &[f64]) -> Option<f64> {
+        let n = self.variances.len();
+        if c.len() != n {
+            return None;
+        }
+        let c: DVector<f64> = DVector::from_iterator(n, (0..n).map(|k| if self.at_floor[k] { 0.0 } else { c[k] }));
+        if c.norm() == 0.0 {
+            return Some(0.0);
+        }
+        if (&self.range_projector * &c - &c).norm() > 1e-6 * c.norm() {
+            return None;
+        }
+        let v = c.dot(&(&self.inverse_information * &c));
+        (v.is_finite() && v >= 0.0).then(|| v.sqrt())
+    }
+}
