@@ -70,8 +70,8 @@ fn main() {
                         let (r, t) = (r.max(1e-6), t.max(1e-6));
                         Matrix6::from_diagonal(&Vector6::new(r * r, r * r, r * r, t * t, t * t, t * t))
                     };
-                    settings.refine.lidar_pose_covariance = cov(lidar_noise);
-                    settings.refine.camera_pose_covariance = cov(camera_noise);
+                    settings.refine.lidar_noise.jitter = cov(lidar_noise);
+                    settings.refine.camera_noise.jitter = cov(camera_noise);
                 }
                 match calibrate_trajectories(&lidar, &camera, &settings, &mut |_| {}) {
                     Ok(r) => {

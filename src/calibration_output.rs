@@ -199,8 +199,48 @@ pub struct EstimationOutput {
     /// The SDP global-optimality certificate of the closed form (feature `certify`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub certificate: Option<CertificateOutput>,
+    /// The trajectories' noise estimated from the data (absent when the configured noise was
+    /// used).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise: Option<NoiseOutput>,
     /// Warnings (gaps, jumps, weak directions, weak time correlation).
     pub warnings: Vec<String>,
+}
+
+/// The noise of both trajectories as estimated from the data
+/// (`rigcal::calibrate::noise_estimation`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseOutput {
+    /// The LiDAR trajectory's.
+    pub lidar: TrajectoryNoiseOutput,
+    /// The camera trajectory's (translations metric).
+    pub camera: TrajectoryNoiseOutput,
+    /// Motion pairs (of several lengths) the estimate used, and those left out as outliers.
+    pub pairs_used: usize,
+    /// See `pairs_used`.
+    pub pairs_rejected: usize,
+    /// Components the data do not determine separately (their sum with the other trajectory's
+    /// is determined; their split is the configured one).
+    pub undetermined: Vec<String>,
+}
+
+/// One trajectory's noise: per-pose jitter, random walk, drift per metre (standard deviations).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrajectoryNoiseOutput {
+    /// Jitter per pose, rotation (RMS over the axes), degrees.
+    pub jitter_rotation_deg: f64,
+    /// Jitter per pose, translation (RMS over the axes), metres.
+    pub jitter_translation_m: f64,
+    /// Random walk, degrees per √s.
+    pub random_walk_rotation_deg_per_sqrt_s: f64,
+    /// Random walk, metres per √s.
+    pub random_walk_translation_m_per_sqrt_s: f64,
+    /// Drift, degrees per metre travelled.
+    pub drift_rotation_deg_per_m: f64,
+    /// Drift, metres per metre travelled.
+    pub drift_translation_per_m: f64,
 }
 
 /// The globally optimal closed form by SDP relaxation and its duality-gap certificate

@@ -39,10 +39,29 @@
 //!
 //! # VO segments
 //!
-//! A relocalization into a new map shows as a jump of the target trajectory: one step whose
-//! translation or rotation speed exceeds `jump_factor` times the median step speed (and a floor).
-//! Each jump starts a new segment, which gets its own scale in the closed form; the pair that
-//! would span it is not formed.
+//! A relocalization into a new map shows as a jump of the target trajectory, and a jump is
+//! judged against what the LiDAR did over the same interval, never against the camera's own
+//! speed (on a car the camera's median step is a straight, and every turn would look like a
+//! jump). For the camera step `k−1 → k`, `B` the camera motion and `A` the LiDAR motion
+//! interpolated at `τ_{k−1} + δ`, `τ_k + δ`:
+//!
+//! * **rotation**: conjugate rotations have equal angles (`R_B = R_Xᵀ R_A R_X`), so
+//!   `e_r = |θ_B − θ_A|` needs neither `X` nor the scale;
+//! * **translation**: `‖t_B‖ = s ‖R_Xᵀ(t_A + (R_A − I) t_X)‖`, so with the scale `s` of the
+//!   step's neighbourhood (the median of `‖t_B‖ / ‖t_A‖` over the moving steps among the
+//!   `JUMP_WINDOW` judged steps before it, and separately after it),
+//!   `e_t = |‖t_B‖ / s − ‖t_A‖|` metres, which the lever arm can make as large as
+//!   `θ_A ‖t_X‖`.
+//!
+//! A step is a jump when `e_r > max(jump_factor · median e_r, JUMP_MIN_ROTATION_RAD)`, or when `e_t` exceeds
+//! `jump_factor · max(median e_t, 1 mm) + θ_A · JUMP_LEVER_ARM_M + JUMP_SCALE_SHARE · ‖t_A‖`
+//! with the scales of both sides (a step at the border of two segments with different scales
+//! agrees with one of them; a jump with neither). Steps the LiDAR does not cover (outside its
+//! trajectory or across one of its gaps) fall back to the camera's own speeds: translation or
+//! rotation speed above `jump_factor` times the median (floored at 1e-3). Each jump starts a
+//! new segment, which gets its own scale; the pair that would span it is not formed.
+//! [`number_segments`] renumbers the segments so that those with motion pairs come first, in
+//! order (what the closed form and the refinement expect), and the others after.
 
 use rigcal_engine::SE3;
 use rigcal_factors::pose_interpolation::Interpolation;
@@ -124,6 +143,8 @@ pub struct Associated {
     pub dropped: usize,
     /// Target steps detected as relocalization jumps (index of the pose after the jump).
     pub jumps: Vec<usize>,
+    /// VO segment of every target pose, associated or not (the numbering of `segments`).
+    pub pose_segments: Vec<usize>,
 }
 
 /// The trajectories cannot be associated.
@@ -208,28 +229,184 @@ fn gaps_of(stamps: &[f64], max_gap: f64, side: Side, shift: f64) -> Vec<Gap> {
         .collect()
 }
 
-/// Indices `k` of target poses reached by a jump (step `k−1 → k` much faster than the median).
-pub fn detect_jumps(target: &Trajectory, jump_factor: f64) -> Vec<usize> {
-    let n = target.len();
+/// Judged camera steps on each side of a step whose median `‖t_B‖ / ‖t_A‖` is its scale
+/// (module documentation).
+pub const JUMP_WINDOW: usize = 30;
+/// The smallest rotation disagreement of one step that is a jump, radians (3°): the LiDAR
+/// interpolated at 10 Hz misses part of a sudden change of the turn rate (a car entering a
+/// curve at 1 rad/s: 30 mrad in one camera step), which is not the camera's fault.
+pub const JUMP_MIN_ROTATION_RAD: f64 = 0.05;
+/// The lever arm (metres) a rotating step's translation disagreement is allowed per radian.
+pub const JUMP_LEVER_ARM_M: f64 = 2.0;
+/// The share of the LiDAR step a translation disagreement is allowed (scale drift).
+pub const JUMP_SCALE_SHARE: f64 = 0.25;
+
+/// One camera step judged against the LiDAR motion over the same interval.
+#[derive(Clone, Copy, Debug)]
+struct JudgedStep {
+    /// The index of the pose after the step.
+    k: usize,
+    /// `θ_A`, radians.
+    lidar_angle: f64,
+    /// `‖t_A‖`, metres.
+    lidar_distance: f64,
+    /// `‖t_B‖`, camera units.
+    camera_distance: f64,
+    /// `|θ_B − θ_A|`, radians.
+    rotation_disagreement: f64,
+}
+
+fn median_of(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    Some(v[v.len() / 2])
+}
+
+/// Indices `k` of target poses reached by a jump: the step `k−1 → k` disagrees with the
+/// reference motion over the same interval (reference clock `t = τ + offset`), or, where the
+/// reference does not cover the step, is far faster than the target's median step (module
+/// documentation).
+pub fn detect_jumps(reference: &Trajectory, target: &Trajectory, offset: f64, jump_factor: f64) -> Vec<usize> {
+    let n = target.len().min(target.poses.len());
     if n < 3 {
         return Vec::new();
     }
-    let speeds: Vec<(f64, f64)> = (1..n)
-        .map(|k| {
-            let dt = (target.stamps[k] - target.stamps[k - 1]).max(1e-9);
-            let d = target.poses[k - 1].between(&target.poses[k]);
-            (d.translation.norm() / dt, d.rotation.log().norm() / dt)
-        })
-        .collect();
-    let median = |f: &dyn Fn(&(f64, f64)) -> f64| {
-        let mut v: Vec<f64> = speeds.iter().map(f).collect();
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
+    let snippet = PoseSnippet::new(reference.stamps.clone(), reference.poses.clone()).ok();
+    let max_lidar_step = 0.5f64.max(5.0 * if reference.len() > 1 { median_period(&reference.stamps) } else { 0.0 });
+    // The reference over [t0, t1], when it covers both ends without a gap in between.
+    let reference_motion = |t0: f64, t1: f64| -> Option<SE3> {
+        let s = snippet.as_ref()?;
+        if !(s.covers(t0) && s.covers(t1)) {
+            return None;
+        }
+        let i0 = reference.stamps.partition_point(|&t| t <= t0);
+        let i1 = reference.stamps.partition_point(|&t| t < t1);
+        let lo = i0.saturating_sub(1);
+        let hi = (i1 + 1).min(reference.len());
+        if reference.stamps[lo..hi].windows(2).any(|w| w[1] - w[0] > max_lidar_step) {
+            return None;
+        }
+        Some(s.pose_at(t0).ok()?.between(&s.pose_at(t1).ok()?))
     };
-    let (mt, mr) = (median(&|s| s.0), median(&|s| s.1));
-    // Floors: a still camera (median 0) must not make every small motion a jump.
-    let (lt, lr) = (jump_factor * mt.max(1e-3), jump_factor * mr.max(1e-3));
-    speeds.iter().enumerate().filter(|(_, (t, r))| *t > lt || *r > lr).map(|(k, _)| k + 1).collect()
+    let mut judged = Vec::new();
+    let mut unjudged = Vec::new();
+    for k in 1..n {
+        let b = target.poses[k - 1].between(&target.poses[k]);
+        match reference_motion(target.stamps[k - 1] + offset, target.stamps[k] + offset) {
+            Some(a) => {
+                let lidar_angle = a.rotation.log().norm();
+                judged.push(JudgedStep {
+                    k,
+                    lidar_angle,
+                    lidar_distance: a.translation.norm(),
+                    camera_distance: b.translation.norm(),
+                    rotation_disagreement: (b.rotation.log().norm() - lidar_angle).abs(),
+                });
+            }
+            None => unjudged.push(k),
+        }
+    }
+    let mut jumps = Vec::new();
+    if !judged.is_empty() {
+        let rotation_threshold = (jump_factor
+            * median_of(judged.iter().map(|j| j.rotation_disagreement).collect()).unwrap_or(0.0))
+        .max(JUMP_MIN_ROTATION_RAD);
+        let typical_distance = median_of(judged.iter().map(|j| j.lidar_distance).collect()).unwrap_or(0.0);
+        let moving = |j: &JudgedStep| j.lidar_distance > (0.1 * typical_distance).max(1e-4) && j.camera_distance > 0.0;
+        // The scale of the moving steps in judged[range], excluding the step itself.
+        let local_scale = |range: std::ops::Range<usize>| {
+            median_of(
+                judged[range].iter().filter(|j| moving(j)).map(|j| j.camera_distance / j.lidar_distance).collect(),
+            )
+        };
+        let disagreement = |j: &JudgedStep, s: f64| (j.camera_distance / s - j.lidar_distance).abs();
+        let scales: Vec<(Option<f64>, Option<f64>)> = (0..judged.len())
+            .map(|i| {
+                let before = local_scale(i.saturating_sub(JUMP_WINDOW)..i);
+                let after = local_scale(i + 1..(i + 1 + JUMP_WINDOW).min(judged.len()));
+                (before, after)
+            })
+            .collect();
+        let own: Vec<f64> = judged
+            .iter()
+            .zip(&scales)
+            .filter_map(|(j, &(b, a))| {
+                let s = b.or(a)?;
+                moving(j).then(|| disagreement(j, s))
+            })
+            .collect();
+        let translation_floor = jump_factor * median_of(own).unwrap_or(0.0).max(1e-3);
+        for (j, &(before, after)) in judged.iter().zip(&scales) {
+            let rotation_jump = j.rotation_disagreement > rotation_threshold;
+            let allowed = translation_floor + j.lidar_angle * JUMP_LEVER_ARM_M + JUMP_SCALE_SHARE * j.lidar_distance;
+            let sides: Vec<f64> = [before, after].into_iter().flatten().collect();
+            let translation_jump = !sides.is_empty() && sides.iter().all(|&s| disagreement(j, s) > allowed);
+            if rotation_jump || translation_jump {
+                jumps.push(j.k);
+            }
+        }
+    }
+    if !unjudged.is_empty() {
+        let speeds: Vec<(usize, f64, f64)> = (1..n)
+            .map(|k| {
+                let dt = (target.stamps[k] - target.stamps[k - 1]).max(1e-9);
+                let d = target.poses[k - 1].between(&target.poses[k]);
+                (k, d.translation.norm() / dt, d.rotation.log().norm() / dt)
+            })
+            .collect();
+        let mt = median_of(speeds.iter().map(|s| s.1).collect()).unwrap_or(0.0);
+        let mr = median_of(speeds.iter().map(|s| s.2).collect()).unwrap_or(0.0);
+        // Floors: a still camera (median 0) must not make every small motion a jump.
+        let (lt, lr) = (jump_factor * mt.max(1e-3), jump_factor * mr.max(1e-3));
+        jumps.extend(unjudged.iter().filter(|&&k| speeds[k - 1].1 > lt || speeds[k - 1].2 > lr));
+        jumps.sort_unstable();
+    }
+    jumps
+}
+
+/// The VO segments as the estimation numbers them: those with motion pairs first, `0..paired`
+/// in time order (the closed form and the refinement expect consecutive numbers), then the
+/// segments without pairs, `paired..total`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SegmentNumbering {
+    /// The segment of every target pose, renumbered.
+    pub pose_segments: Vec<usize>,
+    /// Segments with at least one motion pair.
+    pub paired: usize,
+    /// All segments.
+    pub total: usize,
+    /// The new number of each segment of [`Associated::segments`].
+    pub renumbered: Vec<usize>,
+}
+
+/// Renumbers the segments of `associated` and of `pairs` (module documentation).
+pub fn number_segments(associated: &Associated, pairs: &mut [MotionPair]) -> SegmentNumbering {
+    let raw_total = associated.pose_segments.iter().copied().max().map_or(1, |m| m + 1);
+    let mut map: Vec<Option<usize>> = vec![None; raw_total];
+    let mut next = 0;
+    for p in pairs.iter() {
+        if map[p.segment].is_none() {
+            map[p.segment] = Some(next);
+            next += 1;
+        }
+    }
+    let paired = next;
+    for m in map.iter_mut().filter(|m| m.is_none()) {
+        *m = Some(next);
+        next += 1;
+    }
+    let map: Vec<usize> = map.into_iter().map(|m| m.unwrap_or(0)).collect();
+    for p in pairs.iter_mut() {
+        p.segment = map[p.segment];
+    }
+    SegmentNumbering {
+        pose_segments: associated.pose_segments.iter().map(|&s| map[s]).collect(),
+        paired,
+        total: next,
+        renumbered: map,
+    }
 }
 
 /// Associates `target` (camera clock) with `reference` (LiDAR clock) under the offset
@@ -259,7 +436,7 @@ pub fn associate(
             settings.camera_gap_periods
         )));
     }
-    let jumps = detect_jumps(target, settings.jump_factor);
+    let jumps = detect_jumps(reference, target, offset, settings.jump_factor);
     let camera_gap = settings.max_gap_s.max(settings.camera_gap_periods * median_period(&target.stamps));
     let mut gaps = gaps_of(&reference.stamps, settings.max_gap_s, Side::Reference, 0.0);
     gaps.extend(gaps_of(&target.stamps, camera_gap, Side::Target, offset));
@@ -279,6 +456,7 @@ pub fn associate(
         gaps: Vec::new(),
         dropped: 0,
         jumps: jumps.clone(),
+        pose_segments: Vec::with_capacity(target.len()),
     };
     let mut previous: Option<(f64, usize)> = None;
     let mut segment = 0;
@@ -286,6 +464,7 @@ pub fn associate(
         if jumps.contains(&k) {
             segment += 1;
         }
+        out.pose_segments.push(segment);
         let t = tau + offset;
         if !ref_snippet.covers(t) || lidar_gap_at(t) {
             out.dropped += 1;
@@ -352,6 +531,7 @@ pub fn motion_pairs(associated: &Associated, settings: &AssociationSettings) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::evaluation::synthetic::road_course_pose;
     use nalgebra::Vector3;
     use rigcal_engine::SO3;
 
@@ -438,5 +618,84 @@ mod tests {
             associate(&lidar, &far, 0.0, &AssociationSettings::default()).unwrap_err(),
             AssociationError::NoOverlap { .. }
         ));
+    }
+
+    /// A car at 15 m/s on the road course, at `rate`, the body moved by `x` and scaled, in the
+    /// frame of its first pose (as a VO would give it).
+    fn vehicle(duration: f64, rate: f64, scale: f64, x: &SE3) -> Trajectory {
+        let n = (duration * rate) as usize;
+        let stamps: Vec<f64> = (0..n).map(|i| i as f64 / rate).collect();
+        let c0 = road_course_pose(0.0).compose(x).inverse();
+        let poses = stamps
+            .iter()
+            .map(|t| {
+                let c = c0.compose(&road_course_pose(15.0 * t).compose(x));
+                SE3::new(c.rotation, c.translation * scale)
+            })
+            .collect();
+        Trajectory { stamps, poses, ..Trajectory::default() }
+    }
+
+    #[test]
+    fn a_car_turning_after_a_straight_is_not_a_relocalization() {
+        let x = SE3::new(SO3::exp(&Vector3::new(1.2, -0.3, 0.4)), Vector3::new(0.4, -0.2, 0.3));
+        let lidar = vehicle(60.0, 10.0, 1.0, &SE3::identity());
+        let mut camera = vehicle(60.0, 30.0, 0.5, &x);
+        let s = AssociationSettings::default();
+        let a = associate(&lidar, &camera, 0.0, &s).unwrap();
+        assert!(a.jumps.is_empty(), "turns taken for jumps at {:?}", a.jumps);
+        // The camera's own median speed would call every turn a jump.
+        let turning = (1..camera.len())
+            .filter(|&k| camera.poses[k - 1].between(&camera.poses[k]).rotation.log().norm() * 30.0 > 20.0 * 1e-3)
+            .count();
+        assert!(turning > 50, "{turning}");
+        // A relocalization in the middle of a straight is found, and only it.
+        let jump = SE3::new(SO3::exp(&Vector3::new(0.0, 0.3, 0.0)), Vector3::new(-3.0, 1.0, 0.5));
+        let at = camera.stamps.iter().position(|&t| t >= 5.0).unwrap();
+        for p in &mut camera.poses[at..] {
+            *p = jump.compose(p);
+        }
+        let a = associate(&lidar, &camera, 0.0, &s).unwrap();
+        assert_eq!(a.jumps, vec![at]);
+        // Also when the new map has a different scale (only a translation jump): the steps on
+        // both sides agree with their own side's scale.
+        let mut rescaled = vehicle(60.0, 30.0, 0.5, &x);
+        let base = rescaled.poses[at - 1];
+        for k in at..rescaled.len() {
+            let step = base.between(&rescaled.poses[k]);
+            let moved = SE3::new(step.rotation, step.translation * 2.5 + Vector3::new(4.0, 0.0, 0.0));
+            rescaled.poses[k] = base.compose(&moved);
+        }
+        let a = associate(&lidar, &rescaled, 0.0, &s).unwrap();
+        assert_eq!(a.jumps, vec![at]);
+    }
+
+    #[test]
+    fn segments_with_pairs_are_numbered_first_and_consecutively() {
+        let lidar = traj(0.0, 30.0, 10.0, 0.0);
+        let mut camera = traj(0.0, 30.0, 30.0, 0.0);
+        // Two relocalizations 0.5 s apart: the segment between them is too short for a pair.
+        for (at, j) in [(10.0, Vector3::new(40.0, 0.0, 0.0)), (10.5, Vector3::new(0.0, 30.0, 2.0))] {
+            let jump = SE3::new(SO3::exp(&Vector3::new(0.0, 0.0, 1.0)), j);
+            for k in 0..camera.len() {
+                if camera.stamps[k] >= at {
+                    camera.poses[k] = jump.compose(&camera.poses[k]);
+                }
+            }
+        }
+        let a = associate(&lidar, &camera, 0.0, &AssociationSettings::default()).unwrap();
+        assert_eq!(a.jumps.len(), 2, "{:?}", a.jumps);
+        let (mut pairs, _) = motion_pairs(&a, &AssociationSettings::default());
+        assert!(pairs.iter().all(|p| p.segment != 1), "the short segment has no pair");
+        let numbering = number_segments(&a, &mut pairs);
+        assert_eq!((numbering.paired, numbering.total), (2, 3));
+        let mut seen: Vec<usize> = pairs.iter().map(|p| p.segment).collect();
+        seen.dedup();
+        assert_eq!(seen, vec![0, 1]);
+        // The short segment's poses come last in the numbering.
+        let k = camera.stamps.iter().position(|&t| t >= 10.2).unwrap();
+        assert_eq!(numbering.pose_segments[k], 2);
+        assert_eq!(numbering.pose_segments.len(), camera.len());
+        assert_eq!(*numbering.pose_segments.last().unwrap(), 1);
     }
 }

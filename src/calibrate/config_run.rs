@@ -260,7 +260,7 @@ pub fn run_config_with_loading(
         settings.refine.solver.threads = solve.optimizer.threads;
         settings.refine.solver.solver = solve.optimizer.algorithm;
         if let Some(sw) = &solve.sliding_window {
-            settings.sliding_window = (sw.window_s.0, sw.step_s.0);
+            settings.sliding_window = super::pipeline::WindowTiming { window_s: sw.window_s.0, step_s: sw.step_s.0 };
         }
         if let Some(initial) = &pair.initial {
             let x = initial.to_unit_se3().map_err(|m| pair_err(format!("initial: {m}")))?;
@@ -584,6 +584,26 @@ pub fn summary(parent: &str, child: &str, r: &PipelineResult) -> String {
     }
     if r.vo_factors > 0 {
         let _ = writeln!(s, "  VO steps: {} ({} inconsistent with the reference)", r.vo_factors, r.vo_outliers);
+    }
+    if let Some(n) = &r.noise {
+        for (name, t) in [("reference", &n.lidar), ("target", &n.camera)] {
+            let v = t.component_variances();
+            let _ = writeln!(
+                s,
+                "  noise of the {name} (from the data): jitter {:.4}° / {:.2} mm per pose, walk {:.4}°/√s / {:.2} mm/√s, \
+                 drift {:.4}°/m / {:.2} %",
+                v[0].max(0.0).sqrt().to_degrees(),
+                1e3 * v[1].max(0.0).sqrt(),
+                t.random_walk.rotation.to_degrees(),
+                1e3 * t.random_walk.translation,
+                t.drift_per_metre.rotation.to_degrees(),
+                100.0 * t.drift_per_metre.translation,
+            );
+        }
+        let undetermined = n.undetermined();
+        if !undetermined.is_empty() {
+            let _ = writeln!(s, "  noise not told apart by the data (their sums are): {}", undetermined.join(", "));
+        }
     }
     if r.weak.is_empty() {
         let _ = writeln!(s, "  observability: every direction determined");

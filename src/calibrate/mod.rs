@@ -18,6 +18,12 @@
 //!   plane, closed form from the planes, joint LM, covariance.
 //! * [`truth_check`]: the estimate against a simulated recording's `truth.json`.
 //! * [`noise_rounds`]: when a solve is repeated at re-propagated noise models.
+//! * [`trajectory_noise`]: a trajectory's noise model (white jitter, random walk, drift per
+//!   metre) and the covariance of a motion under it.
+//! * [`noise_estimation`]: that noise estimated from the data (hand-eye residuals of motion
+//!   pairs of several lengths).
+//! * [`lidar_pose_noise`]: the LiDAR pose covariance at a time (the trajectory's or the
+//!   configured one).
 //! * `keyframes`: camera key frames along the VO chains (fusion and sliding window).
 //! * [`input_checks`]: the checks of input trajectories shared by the entry points.
 
@@ -25,6 +31,8 @@ pub mod association;
 pub mod config_run;
 pub mod input_checks;
 mod keyframes;
+pub mod lidar_pose_noise;
+pub mod noise_estimation;
 pub mod noise_rounds;
 pub mod pipeline;
 pub mod refine;
@@ -34,4 +42,5 @@ pub mod target_run;
 pub mod time_offset;
 pub mod time_offset_consistency;
 pub mod trajectory_fusion;
+pub mod trajectory_noise;
 pub mod truth_check;

@@ -18,16 +18,22 @@
 //! Bad input (too few poses, no overlap in time, non-increasing or non-finite stamps, too few
 //! motion pairs, too little rotation) is an error naming the trajectory and what was expected.
 
-use super::association::{associate, detect_jumps, motion_pairs, AssociationSettings, Gap, Side};
+use super::association::{
+    associate, motion_pairs, number_segments, Associated, AssociationSettings, Gap, SegmentNumbering, Side,
+};
 use super::input_checks::check_trajectory;
+use super::noise_estimation::{
+    estimate_trajectory_noise, EstimatedNoise, NoiseEstimationInput, NoisePair, PAIR_INTERVALS_S,
+};
 use super::refine::{refine, PairStamps, RefineInput, RefineSettings, Refined, WeakDirection};
 use super::sliding_window::{sliding_window_calibration, SlidingWindowOptions, WindowUpdate};
 use super::time_offset::{estimate_time_offset, TimeOffsetSearch};
 use super::time_offset_consistency::{check_time_offset_consistency, TimeOffsetConsistency};
 use super::trajectory_fusion::{fuse, FusionInput, FusionSettings};
+use super::trajectory_noise::TrajectoryNoise;
 use crate::calibration_output::{
-    CertificateOutput as Certificate, CovarianceOutput, EstimationOutput, ExtrinsicOutput, ObservabilityOutput,
-    TimeOffsetObservability, WeakDirection as WeakOutput,
+    CertificateOutput as Certificate, CovarianceOutput, EstimationOutput, ExtrinsicOutput, NoiseOutput,
+    ObservabilityOutput, TimeOffsetObservability, TrajectoryNoiseOutput, WeakDirection as WeakOutput,
 };
 use nalgebra::{Matrix6, Vector6};
 use rigcal_engine::SE3;
@@ -78,6 +84,24 @@ impl std::fmt::Display for Mode {
     }
 }
 
+/// The sliding-window mode's window.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WindowTiming {
+    /// Window length, seconds.
+    pub window_s: f64,
+    /// Time between two window updates, seconds.
+    pub step_s: f64,
+}
+
+/// Smallest spacing of the camera key frames per problem, seconds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KeyframeIntervals {
+    /// In the two-stage fusion (stage one).
+    pub fusion_s: f64,
+    /// In the joint and sliding-window problems.
+    pub joint_s: f64,
+}
+
 /// Settings of [`calibrate_trajectories`].
 #[derive(Clone, Debug)]
 pub struct PipelineSettings {
@@ -101,17 +125,21 @@ pub struct PipelineSettings {
     pub initial: Option<SE3>,
     /// Fewest motion pairs accepted.
     pub min_pairs: usize,
-    /// Window length and step of the sliding-window mode, seconds.
-    pub sliding_window: (f64, f64),
-    /// Smallest spacing of the camera key frames, seconds: in the two-stage fusion, and in the
-    /// joint and sliding-window problems (0: every camera pose). Key frames bound the problem's
-    /// size at high camera rates, and, where the VO noise is white per pose, give each VO step
-    /// a baseline that keeps the scale from being biased low (`trajectory_fusion`).
-    pub keyframe_interval_s: (f64, f64),
+    /// Window length and step of the sliding-window mode.
+    pub sliding_window: WindowTiming,
+    /// Smallest spacing of the camera key frames (0: every camera pose). Key frames bound the
+    /// problem's size at high camera rates, and, where the VO noise is white per pose, give
+    /// each VO step a baseline that keeps the scale from being biased low
+    /// (`trajectory_fusion`).
+    pub keyframe_interval: KeyframeIntervals,
     /// Threshold of the time offset's consistency tests (split halves, and the joint /
     /// sliding-window δ against the refinement's), in combined σ
     /// ([`super::time_offset_consistency`]); infinite disables both.
     pub time_offset_consistency_sigma: f64,
+    /// Estimate the noise of both trajectories from the data ([`super::noise_estimation`]) and
+    /// use it for the covariance; `false` keeps the configured noise (then only ever inflated by
+    /// the residuals' variance factor).
+    pub estimate_noise: bool,
     /// Polled at every stage boundary: once it answers `true` the run ends with
     /// [`PipelineError::Interrupted`] (default: Ctrl-C, [`crate::interrupt::requested`]).
     pub should_stop: fn() -> bool,
@@ -120,7 +148,7 @@ pub struct PipelineSettings {
 impl Default for PipelineSettings {
     fn default() -> Self {
         let refine = RefineSettings::default();
-        let c = refine.camera_pose_covariance;
+        let c = refine.camera_noise.jitter;
         let sd = |i: usize| c[(i, i)].sqrt();
         Self {
             camera_metric: false,
@@ -134,9 +162,10 @@ impl Default for PipelineSettings {
             prior: None,
             initial: None,
             min_pairs: 10,
-            sliding_window: (10.0, 2.0),
-            keyframe_interval_s: (0.1, 0.2),
+            sliding_window: WindowTiming { window_s: 10.0, step_s: 2.0 },
+            keyframe_interval: KeyframeIntervals { fusion_s: 0.1, joint_s: 0.2 },
             time_offset_consistency_sigma: 3.0,
+            estimate_noise: true,
             should_stop: crate::interrupt::requested,
         }
     }
@@ -153,6 +182,8 @@ pub enum Stage {
     ClosedForm,
     /// Nonlinear hand-eye refinement.
     Refinement,
+    /// The noise of both trajectories estimated from the refinement's residuals.
+    NoiseEstimation,
     /// Camera trajectory with the LiDAR prior (two-stage stage one).
     Fusion,
     /// Hand-eye on the fused trajectory (two-stage stage two).
@@ -171,6 +202,7 @@ impl Stage {
             Stage::Association => "association and motion pairs",
             Stage::ClosedForm => "closed form with scale (RANSAC over motion pairs)",
             Stage::Refinement => "hand-eye refinement and observability",
+            Stage::NoiseEstimation => "noise of both trajectories from the residuals (jitter, walk, drift)",
             Stage::Fusion => "camera trajectory with the LiDAR prior (stage 1)",
             Stage::FusedHandEye => "hand-eye on the fused trajectory (stage 2)",
             Stage::Joint => "joint problem (camera poses, extrinsic, scales, time offset)",
@@ -236,6 +268,9 @@ pub struct PipelineResult {
     /// configured (variance factor) and errors correlated in time (correlation factor), ≥ 1
     /// ([`super::refine`]); joint and sliding-window modes take the raw hand-eye problem's.
     pub covariance_inflation: f64,
+    /// The trajectories' noise estimated from the data (`None` when not asked for or not
+    /// possible: the configured noise was used).
+    pub noise: Option<EstimatedNoise>,
     /// The time offset's consistency tests (`None` when `δ` was given or the recording too
     /// short for the split halves); when inconsistent, `time_offset_std` is widened to the
     /// disagreement.
@@ -322,6 +357,23 @@ pub enum PipelineError {
     /// `should_stop` (Ctrl-C) ended the run between two stages.
     #[error("{}", crate::interrupt::Interrupted)]
     Interrupted,
+    /// rigcal broke one of its own invariants (a bug, not the data's fault).
+    #[error("internal error (please report it with the input files): {0}")]
+    Internal(String),
+}
+
+/// The closed form's failure in the user's terms: too few pairs or too little rotation are the
+/// data's; a bad segment number is rigcal's own bookkeeping and never reported as "degenerate
+/// data".
+fn closed_form_error(e: rigcal_solvers::hand_eye_closed_form::ClosedFormError) -> PipelineError {
+    use rigcal_solvers::hand_eye_closed_form::ClosedFormError as E;
+    match e {
+        E::TooFewPairs { .. } | E::TooLittleRotation { .. } | E::Singular(_) => {
+            PipelineError::Degenerate(e.to_string())
+        }
+        E::NonFinite(_) => PipelineError::Input(e.to_string()),
+        E::BadSegment { .. } => PipelineError::Internal(e.to_string()),
+    }
 }
 
 impl PipelineError {
@@ -336,7 +388,8 @@ impl PipelineError {
             PipelineError::Refine(_)
             | PipelineError::Fusion(_)
             | PipelineError::SlidingWindow(_)
-            | PipelineError::Interrupted => false,
+            | PipelineError::Interrupted
+            | PipelineError::Internal(_) => false,
         }
     }
 }
@@ -357,20 +410,64 @@ fn check_overlap(lidar: &Trajectory, camera: &Trajectory, lo: f64, hi: f64, min_
     Ok(())
 }
 
-/// VO segment of every camera pose (a relocalization jump starts a new one).
-fn pose_segments(camera: &Trajectory, jump_factor: f64) -> Vec<usize> {
-    let jumps = detect_jumps(camera, jump_factor);
-    let mut seg = 0;
-    let mut next = jumps.iter().peekable();
-    (0..camera.poses.len())
-        .map(|i| {
-            while next.peek().is_some_and(|&&j| j <= i) {
-                seg += 1;
-                next.next();
+/// Motion pairs of every length of [`PAIR_INTERVALS_S`] (one chain each) for the noise
+/// estimate, with the segments numbered as `numbering` numbers them; pairs of segments without
+/// hand-eye pairs are left out (their scale is not known yet).
+fn noise_pairs(assoc: &Associated, association: &AssociationSettings, numbering: &SegmentNumbering) -> Vec<NoisePair> {
+    let mut out = Vec::new();
+    for interval in PAIR_INTERVALS_S {
+        let chain = AssociationSettings { pair_interval_s: interval, pairs_per_interval: 1, ..association.clone() };
+        let (pairs, index) = motion_pairs(assoc, &chain);
+        for (p, (i, j)) in pairs.iter().zip(&index) {
+            let segment = numbering.renumbered.get(p.segment).copied().unwrap_or(usize::MAX);
+            if segment < numbering.paired {
+                out.push(NoisePair { tau_a: assoc.target_stamps[*i], tau_b: assoc.target_stamps[*j], segment });
             }
-            seg
-        })
-        .collect()
+        }
+    }
+    out
+}
+
+/// `χ²₆(0.999)`: a mode's extrinsic farther than this from the refinement's, in the
+/// refinement's covariance, disagrees with it.
+const DISAGREEMENT_CHI2: f64 = 22.458;
+
+/// A mode's `X` that disagrees with the hand-eye refinement's beyond [`DISAGREEMENT_CHI2`] (in
+/// the refinement's covariance at the estimated noise; weak directions left out) is not
+/// covered by that covariance: the disagreement `d = Log(X_refined⁻¹ X)` is added to it,
+/// `Σ ← Σ + d dᵀ`, and a warning says so. Both estimate the same `X` from the same data; a
+/// disagreement this large is a bias of one of them (noisy VO steps bias the joint problem's
+/// scale), which no noise model covers.
+fn widen_to_disagreement(result: &mut PipelineResult, refined: &Refined, mode: Mode) {
+    let d = refined.extrinsic.between(&result.extrinsic).log();
+    let Some(inv) = refined.covariance.try_inverse() else { return };
+    let chi2 = (d.transpose() * inv * d)[0];
+    if chi2.is_finite() && chi2 > DISAGREEMENT_CHI2 {
+        result.covariance += d * d.transpose();
+        result.warnings.push(format!(
+            "the {mode} estimate differs from the hand-eye refinement's by {:.3}° / {:.1} mm (χ² {chi2:.0} in its \
+             covariance): one of them is biased; the covariance is widened to cover the difference",
+            d.fixed_rows::<3>(0).norm().to_degrees(),
+            1e3 * d.fixed_rows::<3>(3).norm()
+        ));
+    }
+}
+
+/// One initial scale per segment of `numbering`: the estimated scale of each paired segment;
+/// for a segment without motion pairs, that of the paired segment before it in time (else the
+/// first).
+fn scales_for_all_segments(paired_scales: &[f64], numbering: &SegmentNumbering) -> Vec<f64> {
+    let first = paired_scales.first().copied().unwrap_or(1.0);
+    let mut scales: Vec<f64> = (0..numbering.total).map(|m| paired_scales.get(m).copied().unwrap_or(first)).collect();
+    let mut last_paired = None;
+    for &m in &numbering.pose_segments {
+        if m < numbering.paired {
+            last_paired = Some(m);
+        } else if let Some(p) = last_paired {
+            scales[m] = paired_scales.get(p).copied().unwrap_or(first);
+        }
+    }
+    scales
 }
 
 /// Calibrates `T_lidar_camera` from a LiDAR trajectory (`T_world_lidar`, metric) and a camera
@@ -450,7 +547,8 @@ fn run_stages(
     // Association and motion pairs.
     enter(Stage::Association)?;
     let assoc = associate(lidar, camera, delta0, &settings.association)?;
-    let (pairs, index) = motion_pairs(&assoc, &settings.association);
+    let (mut pairs, index) = motion_pairs(&assoc, &settings.association);
+    let numbering = number_segments(&assoc, &mut pairs);
     if pairs.len() < settings.min_pairs {
         return Err(PipelineError::Degenerate(format!(
             "only {} motion pair(s) of {:.1} s could be formed ({} associated samples, {} gaps): at least {} are needed; \
@@ -475,11 +573,17 @@ fn run_stages(
             ));
         }
     }
-    let segments_n = assoc.jumps.len() + 1;
+    let segments_n = numbering.total;
     if !assoc.jumps.is_empty() {
+        let unpaired = numbering.total - numbering.paired;
         warnings.push(format!(
-            "{} relocalization jump(s) in the camera trajectory: {segments_n} VO segments, each with its own scale",
-            assoc.jumps.len()
+            "{} relocalization jump(s) in the camera trajectory: {segments_n} VO segments, each with its own scale{}",
+            assoc.jumps.len(),
+            if unpaired > 0 {
+                format!(" ({unpaired} too short for a motion pair: scaled by the LiDAR prior only)")
+            } else {
+                String::new()
+            }
         ));
     }
 
@@ -487,7 +591,7 @@ fn run_stages(
     enter(Stage::ClosedForm)?;
     let mut ransac = settings.ransac.clone();
     ransac.closed_form.estimate_scale = !settings.camera_metric;
-    let cf = solve_hand_eye_ransac(&pairs, &ransac).map_err(|e| PipelineError::Degenerate(e.to_string()))?;
+    let cf = solve_hand_eye_ransac(&pairs, &ransac).map_err(closed_form_error)?;
     let ransac_inliers = cf.inlier_count();
     if ransac_inliers * 5 < pairs.len() * 4 {
         warnings.push(format!(
@@ -525,15 +629,10 @@ fn run_stages(
     let scale0 = cf.solution.scales.iter().copied().find(|s| s.is_finite() && *s > 0.0).unwrap_or(1.0);
     if !settings.camera_metric {
         // The camera noise is given metric; the VO poses are in camera units.
-        let mut s2 = Matrix6::identity();
-        for i in 3..6 {
-            s2[(i, i)] = scale0 * scale0;
-        }
-        rs.camera_pose_covariance = settings.refine.camera_pose_covariance.component_mul(&s2);
         rs.camera_scale_hint = scale0;
     }
     let lidar_cov = lidar.covariances.as_deref();
-    let refined: Refined = refine(
+    let first: Refined = refine(
         &RefineInput {
             lidar: &lidar_snippet,
             lidar_covariances: lidar_cov,
@@ -547,7 +646,72 @@ fn run_stages(
         },
         &rs,
     )?;
+
+    // The noise of both trajectories from the data, then the refinement again at it.
+    let mut noise = None;
+    let configured_covariance = first.covariance / (first.variance_factor * first.correlation_factor);
+    let refined = if settings.estimate_noise {
+        enter(Stage::NoiseEstimation)?;
+        let pairs = noise_pairs(&assoc, &settings.association, &numbering);
+        let scales: Vec<f64> = if settings.camera_metric { vec![1.0; numbering.paired] } else { first.scales.clone() };
+        let input = NoiseEstimationInput {
+            lidar: &lidar_snippet,
+            camera: &camera_snippet,
+            pairs: &pairs,
+            extrinsic: first.extrinsic,
+            scales: &scales,
+            time_offset: first.time_offset,
+        };
+        match estimate_trajectory_noise(&input, &rs.lidar_noise, &rs.camera_noise) {
+            Ok(estimate) => {
+                rs.lidar_noise = estimate.lidar;
+                rs.camera_noise = estimate.camera;
+                rs.noise_estimated = true;
+                rs.camera_scale_hint =
+                    first.scales.first().copied().filter(|s| s.is_finite() && *s > 0.0).unwrap_or(1.0);
+                noise = Some(estimate);
+                refine(
+                    &RefineInput {
+                        lidar: &lidar_snippet,
+                        lidar_covariances: lidar_cov,
+                        camera: &camera_snippet,
+                        pairs: &stamps,
+                        extrinsic: first.extrinsic,
+                        scales: &first.scales,
+                        time_offset: first.time_offset,
+                        prior: settings.prior,
+                        inherited_holds: &[],
+                    },
+                    &rs,
+                )?
+            }
+            Err(e) => {
+                warnings.push(format!(
+                    "the trajectories' noise could not be estimated ({e}): the configured noise is used"
+                ));
+                first
+            }
+        }
+    } else {
+        first
+    };
     let inliers = refined.inliers.iter().filter(|&&b| b).count();
+    // The joint and sliding-window problems weight their factors with the configured noise; the
+    // estimated noise's level reaches them as the ratio of the hand-eye covariances at the
+    // estimated and at the configured noise (geometric mean over the six axes), times the
+    // residuals' correlation factor. Without an estimate: the variance factor (≥ 1) instead.
+    let noise_level = if noise.is_some() {
+        let at_estimate = refined.covariance / refined.correlation_factor;
+        let ratio = at_estimate.determinant() / configured_covariance.determinant();
+        if ratio.is_finite() && ratio > 0.0 {
+            ratio.powf(1.0 / 6.0)
+        } else {
+            1.0
+        }
+    } else {
+        refined.variance_factor
+    };
+    let joint_scale = noise_level * refined.correlation_factor;
     let time_offset_consistency = if estimate_delta && settings.time_offset_consistency_sigma.is_finite() {
         check_time_offset_consistency(
             &RefineInput {
@@ -578,14 +742,18 @@ fn run_stages(
             refined.variance_factor
         ));
     }
-    let segments = pose_segments(camera, settings.association.jump_factor);
-    let scales_init: Vec<f64> = if settings.camera_metric { vec![1.0; segments_n] } else { refined.scales.clone() };
+    let segments = numbering.pose_segments.clone();
+    let scales_init: Vec<f64> = if settings.camera_metric {
+        vec![1.0; segments_n]
+    } else {
+        scales_for_all_segments(&refined.scales, &numbering)
+    };
 
-    let mut fusion = FusionSettings::new(settings.vo_noise.clone(), settings.refine.lidar_pose_covariance);
+    let mut fusion = FusionSettings::new(settings.vo_noise.clone(), settings.refine.lidar_noise.jitter);
     fusion.max_gap_s = settings.association.max_gap_s;
     fusion.should_stop = settings.should_stop;
     fusion.estimate_scale = !settings.camera_metric;
-    fusion.keyframe_interval_s = settings.keyframe_interval_s.0;
+    fusion.keyframe_interval_s = settings.keyframe_interval.fusion_s;
     // The refinement's result; each mode replaces what it estimates.
     let metric_or = |v: &[f64]| if settings.camera_metric { vec![1.0] } else { v.to_vec() };
     let base = PipelineResult {
@@ -614,6 +782,7 @@ fn run_stages(
         time_offset_curve,
         pair_residuals: Vec::new(),
         covariance_inflation: refined.variance_factor * refined.correlation_factor,
+        noise: noise.clone(),
         time_offset_consistency,
     };
     let fusion_input = |holds| FusionInput {
@@ -633,7 +802,7 @@ fn run_stages(
     // Tested against the combined σ, the mode's own σ with the inflation applied below.
     let disagrees_with_refinement = |d: f64, std: Option<f64>| match refined.time_offset_std {
         Some(s_r) if estimate_delta && settings.time_offset_consistency_sigma.is_finite() => {
-            let s_f = std.unwrap_or(0.0) * base.covariance_inflation.sqrt();
+            let s_f = std.unwrap_or(0.0) * joint_scale.sqrt();
             (d - refined.time_offset).abs() > settings.time_offset_consistency_sigma * s_r.hypot(s_f)
         }
         _ => false,
@@ -654,7 +823,9 @@ fn run_stages(
                     [p.tau_a, p.tau_b].iter().all(|&tau| fused_snippet.covers(tau) && lidar_snippet.covers(tau + delta))
                 })
                 .collect();
-            let mut rs2 = settings.refine.clone();
+            let mut rs2 = rs.clone();
+            // The fused camera trajectory is metric.
+            rs2.camera_scale_hint = 1.0;
             rs2.should_stop = settings.should_stop;
             rs2.observability_information_share = rs.observability_information_share;
             rs2.estimate_scale = false;
@@ -702,7 +873,7 @@ fn run_stages(
             let mut joint = fusion.clone();
             joint.extrinsic_free = true;
             joint.time_offset_free = estimate_delta;
-            joint.keyframe_interval_s = settings.keyframe_interval_s.1;
+            joint.keyframe_interval_s = settings.keyframe_interval.joint_s;
             let mut fused = fuse(&fusion_input(&refined.holds), &joint)?;
             if disagrees_with_refinement(fused.time_offset, fused.time_offset_std) {
                 // δ is not determined by the joint problem: held at the refinement's value.
@@ -724,16 +895,15 @@ fn run_stages(
         }
         Mode::SlidingWindow => {
             enter(Stage::SlidingWindow)?;
-            let mut options =
-                SlidingWindowOptions::new(settings.vo_noise.clone(), settings.refine.lidar_pose_covariance);
-            options.window_s = settings.sliding_window.0;
-            options.step_s = settings.sliding_window.1;
+            let mut options = SlidingWindowOptions::new(settings.vo_noise.clone(), settings.refine.lidar_noise.jitter);
+            options.window_s = settings.sliding_window.window_s;
+            options.step_s = settings.sliding_window.step_s;
             options.estimate_scale = !settings.camera_metric;
             options.estimate_time_offset = estimate_delta;
             options.max_gap_s = settings.association.max_gap_s;
             options.holds = refined.holds.clone();
             options.interpolation = settings.association.interpolation;
-            options.keyframe_interval_s = settings.keyframe_interval_s.1;
+            options.keyframe_interval_s = settings.keyframe_interval.joint_s;
             options.should_stop = settings.should_stop;
             let run = |options: &SlidingWindowOptions| {
                 sliding_window_calibration(
@@ -770,13 +940,30 @@ fn run_stages(
         }
     };
     if matches!(settings.mode, Mode::Joint | Mode::SlidingWindow) {
-        // Their covariance comes from the configured noise alone: scale it by what the raw
-        // hand-eye residuals show (variance and correlation factors).
-        let k = result.covariance_inflation;
-        result.covariance *= k;
-        result.scale_std.iter_mut().for_each(|s| *s *= k.sqrt());
-        if let Some(s) = result.time_offset_std.as_mut() {
-            *s *= k.sqrt();
+        if noise.is_some() {
+            // Their own marginal rests on the configured noise and on white VO steps, which
+            // mis-state white per-pose jitter (consecutive steps share a pose); at the estimated
+            // noise the hand-eye problem's covariance is the one that follows the data, and it
+            // is kept (conservative where the joint estimate is the better one).
+            result.covariance = refined.covariance;
+            result.covariance_inflation = refined.correlation_factor;
+            if !settings.camera_metric {
+                result.scale_std = refined.scale_std.clone();
+                result.scale_std.resize(result.scales.len(), f64::INFINITY);
+            }
+            if result.time_offset_std.is_some() {
+                result.time_offset_std = refined.time_offset_std;
+            }
+        } else {
+            // Their covariance comes from the configured noise alone: scale it by what the raw
+            // hand-eye residuals show (variance and correlation factors).
+            let k = joint_scale;
+            result.covariance_inflation = k;
+            result.covariance *= k;
+            result.scale_std.iter_mut().for_each(|s| *s *= k.sqrt());
+            if let Some(s) = result.time_offset_std.as_mut() {
+                *s *= k.sqrt();
+            }
         }
     }
     if let (Some(d_free), Some(s_r)) = (stage_hold, refined.time_offset_std) {
@@ -817,9 +1004,14 @@ fn run_stages(
         }
     }
     if result.covariance_inflation > 4.0 {
+        let why = if noise.is_some() {
+            "the hand-eye residuals of neighbouring motion pairs are correlated in time (overlapping pairs share \
+             the odometry's drift)"
+        } else {
+            "the hand-eye residuals are larger than the configured noise or correlated in time (drifting odometry)"
+        };
         result.warnings.push(format!(
-            "the covariance is inflated {:.1}× (σ {:.1}×) because the hand-eye residuals are larger than the \
-             configured noise or correlated in time (drifting odometry)",
+            "the covariance is inflated {:.1}× (σ {:.1}×) because {why}",
             result.covariance_inflation,
             result.covariance_inflation.sqrt()
         ));
@@ -834,6 +1026,9 @@ fn run_stages(
         &result.scales,
         result.time_offset,
     );
+    if noise.is_some() && settings.mode != Mode::TwoStage {
+        widen_to_disagreement(&mut result, &refined, settings.mode);
+    }
     let inlier_pairs: Vec<_> = pairs.iter().zip(&cf.inliers).filter(|(_, &i)| i).map(|(p, _)| *p).collect();
     certify(&inlier_pairs, settings.camera_metric, &mut result);
     if result.vo_factors > 0 && result.vo_outliers * 10 > result.vo_factors {
@@ -858,6 +1053,30 @@ fn run_stages(
         return Err(PipelineError::Interrupted);
     }
     Ok(result)
+}
+
+/// One trajectory's noise as written to `calibration.json`.
+fn trajectory_noise_output(n: &TrajectoryNoise) -> TrajectoryNoiseOutput {
+    let v = n.component_variances();
+    TrajectoryNoiseOutput {
+        jitter_rotation_deg: v[0].max(0.0).sqrt().to_degrees(),
+        jitter_translation_m: v[1].max(0.0).sqrt(),
+        random_walk_rotation_deg_per_sqrt_s: n.random_walk.rotation.to_degrees(),
+        random_walk_translation_m_per_sqrt_s: n.random_walk.translation,
+        drift_rotation_deg_per_m: n.drift_per_metre.rotation.to_degrees(),
+        drift_translation_per_m: n.drift_per_metre.translation,
+    }
+}
+
+/// The estimated noise as written to `calibration.json`.
+fn noise_output(e: &EstimatedNoise) -> NoiseOutput {
+    NoiseOutput {
+        lidar: trajectory_noise_output(&e.lidar),
+        camera: trajectory_noise_output(&e.camera),
+        pairs_used: e.pairs_used,
+        pairs_rejected: e.pairs_rejected,
+        undetermined: e.undetermined(),
+    }
 }
 
 impl PipelineResult {
@@ -908,6 +1127,7 @@ impl PipelineResult {
                 vo_outliers: self.vo_outliers,
                 initial_transform: QuaternionPose::from_se3_with_matrix(&self.initial_extrinsic),
                 certificate: self.certificate.clone(),
+                noise: self.noise.as_ref().map(noise_output),
                 warnings: self.warnings.clone(),
             }),
             target: None,

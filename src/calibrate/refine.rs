@@ -11,8 +11,9 @@
 //! snippet's interpolation; the pipeline uses the C¹ cubic). With the time offset estimated the
 //! factor holds the LiDAR poses around the pair and differentiates through the interpolation
 //! ([`HandEyeFactor::with_lidar_time_offset`]); otherwise `A` is fixed at `δ₀`. Motion
-//! covariances come from the per-pose noise: for `A = T_a⁻¹ T_b` with independent right
-//! perturbations of `T_a`, `T_b`, `Σ_A = Ad(A⁻¹) Σ_a Ad(A⁻¹)ᵀ + Σ_b`. The factors' noise is
+//! covariances come from each trajectory's noise model ([`super::trajectory_noise`]): for
+//! `A = T_a⁻¹ T_b` the two poses' jitter, `Ad(A⁻¹) Σ_a Ad(A⁻¹)ᵀ + Σ_b`, plus the random walk over
+//! the pair's duration and the drift over the metres it travels. The factors' noise is
 //! re-propagated at the estimate and the problem solved again (two rounds; the second only if
 //! the calibration moved enough to change the noise, `noise_rounds`).
 //!
@@ -47,9 +48,17 @@
 //! one of that held problem, so the held directions show the hold's σ, not a made-up
 //! certainty.
 //!
-//! # Honest uncertainty: the variance factor
+//! # Honest uncertainty: the noise the data show
 //!
-//! The covariance above is right only if the configured noise is. Real visual odometry at car
+//! The covariance above is right only if the noise is. The pipeline estimates it from the data
+//! ([`super::noise_estimation`]: white jitter, random walk and drift per metre of both
+//! trajectories, fitted to the residuals of motion pairs of several lengths) and solves again
+//! with it (`RefineSettings::noise_estimated`): the covariance then shrinks on clean data as it
+//! grows on noisy data, and only the correlation factor below is applied on top. Without an
+//! estimate (too few pairs, or `PipelineSettings::estimate_noise` off) the configured noise is
+//! used with the variance factor:
+//!
+//! The covariance from the configured noise is right only if that noise is. Real visual odometry at car
 //! speed drifts far more than a handheld rig's per-pose noise, and a covariance from the
 //! configured noise would then be several times too small (a confident wrong number). So the
 //! pairs' whitened residuals give the a-posteriori variance factor, robustly, from the median:
@@ -64,8 +73,8 @@
 //!
 //! Odometry errors grow with the distance travelled (KITTI's relative-error metric), so a
 //! camera motion's covariance is the two poses' noise plus a drift term over the distance `d`
-//! (metres) it travels: `σ_ω = k_ω d`, `σ_v = k_v d` (`camera_drift_per_metre`, default
-//! 0.005°/m and 1 %). And drift makes the residuals of neighbouring pairs correlated: `n`
+//! (metres) it travels: `σ_ω = k_ω d`, `σ_v = k_v d` (the camera noise's `drift_per_metre`,
+//! configured 0.005°/m and 1 %). And drift makes the residuals of neighbouring pairs correlated: `n`
 //! correlated pairs carry the information of `n / τ` independent ones, `τ` the integrated
 //! autocorrelation time of the whitened residuals in time order (Geyer's initial positive
 //! sequence; largest over the six components). The covariance is multiplied by
@@ -73,7 +82,9 @@
 //! S-PTAM against the ground truth): `τ` = 8.5 and 15, the two-stage translation error went from
 //! 7× its 3σ to 1.6×, the joint one to ≤ 1.1×; on the synthetic handheld cases `τ` ≈ 1.1–1.5.
 
+use super::lidar_pose_noise::lidar_pose_covariance_at;
 use super::noise_rounds::calibration_moved;
+use super::trajectory_noise::{RotationTranslation, TrajectoryNoise};
 use nalgebra::{DMatrix, Matrix3, Matrix6, Vector6};
 use rigcal_engine::{
     EngineError, Factor, FactorGraph, Key, Optimizer, RobustKernel, SolverOptions, Termination, Values, Variable,
@@ -106,14 +117,17 @@ pub struct RefineSettings {
     pub estimate_time_offset: bool,
     /// Robust kernel on the hand-eye factors.
     pub robust: Option<RobustKernel>,
-    /// Per-pose LiDAR noise `[ω; v]` (rad², m²), used where the trajectory has no covariances.
-    pub lidar_pose_covariance: Matrix6<f64>,
-    /// Per-pose camera noise `[ω; v]` (rad², camera units²).
-    pub camera_pose_covariance: Matrix6<f64>,
-    /// Visual-odometry drift: standard deviations added to a camera motion per metre it
-    /// travels, `(rotation rad/m, translation m/m)` (module documentation).
-    pub camera_drift_per_metre: (f64, f64),
-    /// The camera scale (camera units per metre) the drift's metres are converted with.
+    /// The LiDAR trajectory's noise; its jitter is used where the trajectory has no per-pose
+    /// covariances (or always, with `noise_estimated`).
+    pub lidar_noise: TrajectoryNoise,
+    /// The camera trajectory's noise, translations metric (converted to camera units with
+    /// `camera_scale_hint`).
+    pub camera_noise: TrajectoryNoise,
+    /// The noise above was estimated from these data ([`super::noise_estimation`]): the
+    /// covariance then follows it as it is (no variance factor, which the default noise needs
+    /// to be trusted at all), and the LiDAR trajectory's own covariances are not used.
+    pub noise_estimated: bool,
+    /// The camera scale (camera units per metre) the camera noise's metres are converted with.
     pub camera_scale_hint: f64,
     /// Relative information threshold for weak directions.
     pub observability_threshold: f64,
@@ -141,14 +155,16 @@ pub struct RefineSettings {
 
 impl Default for RefineSettings {
     fn default() -> Self {
-        let cov = |r: f64, t: f64| Matrix6::from_diagonal(&Vector6::new(r * r, r * r, r * r, t * t, t * t, t * t));
         Self {
             estimate_scale: true,
             estimate_time_offset: true,
             robust: Some(RobustKernel::Huber(1.345)),
-            lidar_pose_covariance: cov(0.05f64.to_radians(), 0.005),
-            camera_pose_covariance: cov(0.1f64.to_radians(), 0.01),
-            camera_drift_per_metre: (0.005f64.to_radians(), 0.01),
+            lidar_noise: TrajectoryNoise::jitter_only(0.05f64.to_radians(), 0.005),
+            camera_noise: TrajectoryNoise {
+                drift_per_metre: RotationTranslation { rotation: 0.005f64.to_radians(), translation: 0.01 },
+                ..TrajectoryNoise::jitter_only(0.1f64.to_radians(), 0.01)
+            },
+            noise_estimated: false,
             camera_scale_hint: 1.0,
             observability_threshold: 1e-3,
             observability_information_share: 1.0,
@@ -250,19 +266,27 @@ fn motion_covariance(motion: &SE3, cov_a: &Matrix6<f64>, cov_b: &Matrix6<f64>) -
     (c + c.transpose()) * 0.5
 }
 
-/// Covariance of a camera motion `B`: the two poses' noise ([`motion_covariance`]) plus the
-/// VO drift over the distance `d = ‖t_B‖ / s` it travels (`s` the camera scale hint):
-/// `σ_ω = k_ω d` (rad) and `σ_v = k_v d s` (camera units), isotropic.
-fn camera_motion_covariance(b: &SE3, pose_cov: &Matrix6<f64>, settings: &RefineSettings) -> Matrix6<f64> {
-    let mut c = motion_covariance(b, pose_cov, pose_cov);
-    let s = settings.camera_scale_hint.abs().max(f64::MIN_POSITIVE);
-    let d = b.translation.norm() / s;
-    let (kr, kt) = settings.camera_drift_per_metre;
-    for i in 0..3 {
-        c[(i, i)] += (kr * d).powi(2);
-        c[(i + 3, i + 3)] += (kt * d * s).powi(2);
+/// Covariance of the LiDAR motion `A` over `[t_a, t_b]`: the trajectory's own per-pose
+/// covariances where it has them (plus the configured walk and drift), else the configured
+/// noise ([`TrajectoryNoise::motion_covariance`]).
+fn lidar_motion_covariance(input: &RefineInput, settings: &RefineSettings, a: &SE3, ta: f64, tb: f64) -> Matrix6<f64> {
+    let (duration, distance) = (tb - ta, a.translation.norm());
+    match input.lidar_covariances {
+        Some(c) if !c.is_empty() && !settings.noise_estimated => {
+            let drift = TrajectoryNoise { jitter: Matrix6::zeros(), ..settings.lidar_noise };
+            motion_covariance(a, &lidar_cov_at(input, settings, ta), &lidar_cov_at(input, settings, tb))
+                + drift.motion_covariance(a, duration, distance, 1.0)
+        }
+        _ => settings.lidar_noise.motion_covariance(a, duration, distance, 1.0),
     }
-    c
+}
+
+/// Covariance of a camera motion `B` over `duration` seconds: the camera noise with the
+/// distance `‖t_B‖ / s` it travels and its translations in camera units (`s` the camera scale
+/// hint).
+fn camera_motion_covariance(b: &SE3, duration: f64, settings: &RefineSettings) -> Matrix6<f64> {
+    let s = settings.camera_scale_hint.abs().max(f64::MIN_POSITIVE);
+    settings.camera_noise.motion_covariance(b, duration, b.translation.norm() / s, s)
 }
 
 /// The inputs of [`refine`].
@@ -292,13 +316,7 @@ pub struct RefineInput<'a> {
 }
 
 fn lidar_cov_at(input: &RefineInput, settings: &RefineSettings, t: f64) -> Matrix6<f64> {
-    match input.lidar_covariances {
-        Some(c) => {
-            let i = input.lidar.stamps().partition_point(|&s| s < t).min(c.len().saturating_sub(1));
-            c[i]
-        }
-        None => settings.lidar_pose_covariance,
-    }
+    lidar_pose_covariance_at(input.lidar.stamps(), input.lidar_covariances, &settings.lidar_noise.jitter, t)
 }
 
 fn build_factors(
@@ -315,12 +333,11 @@ fn build_factors(
         let la = input.lidar.pose_at(ta).map_err(|e| err(e.to_string()))?;
         let lb = input.lidar.pose_at(tb).map_err(|e| err(e.to_string()))?;
         let a = la.between(&lb);
-        let cov_a = motion_covariance(&a, &lidar_cov_at(input, settings, ta), &lidar_cov_at(input, settings, tb));
-        let cam_cov_pose = settings.camera_pose_covariance;
+        let cov_a = lidar_motion_covariance(input, settings, &a, ta, tb);
         let ca = input.camera.pose_at(p.tau_a).map_err(|e| err(e.to_string()))?;
         let cb = input.camera.pose_at(p.tau_b).map_err(|e| err(e.to_string()))?;
         let b = ca.between(&cb);
-        let camera = MeasuredMotion::new(b, camera_motion_covariance(&b, &cam_cov_pose, settings));
+        let camera = MeasuredMotion::new(b, camera_motion_covariance(&b, p.tau_b - p.tau_a, settings));
         let scale = if settings.estimate_scale {
             values.get::<VectorVariable>(scale_key(p.segment)).map(|v| v.0[0]).unwrap_or(1.0)
         } else {
@@ -619,7 +636,8 @@ pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined,
         prior_factor = PriorSE3::new(EXTRINSIC_KEY, *mean, noise);
         dyn_factors.push(&prior_factor);
     }
-    let variance_factor = variance_factor(&factors, &values, keys.len() + 5);
+    let variance_factor =
+        if settings.noise_estimated { 1.0 } else { variance_factor(&factors, &values, keys.len() + 5) };
     let correlation_factor =
         correlation_factor(&factors, input.pairs, &values, settings.outlier_chi2 * variance_factor);
     let h = information(&dyn_factors, &values, &keys) / variance_factor;

@@ -47,6 +47,7 @@
 
 use super::input_checks::check_trajectory;
 use super::keyframes::{select_keyframes, KeyFrames};
+use super::lidar_pose_noise::lidar_pose_covariance_at;
 use super::refine::{scale_key, EXTRINSIC_KEY, TIME_OFFSET_KEY};
 use super::trajectory_fusion::camera_pose_key;
 use nalgebra::Matrix6;
@@ -265,13 +266,7 @@ impl Problem<'_> {
     }
 
     fn lidar_cov_at(&self, t: f64) -> Matrix6<f64> {
-        match self.lidar_covariances {
-            Some(c) if !c.is_empty() => {
-                let i = self.lidar.stamps().partition_point(|&s| s < t).min(c.len() - 1);
-                c[i]
-            }
-            _ => self.options.lidar_pose_covariance,
-        }
+        lidar_pose_covariance_at(self.lidar.stamps(), self.lidar_covariances, &self.options.lidar_pose_covariance, t)
     }
 
     fn current(&self, values: &Values) -> (SE3, f64) {

@@ -40,6 +40,7 @@
 //! (`noise_rounds`).
 
 use super::keyframes::{select_keyframes, KeyFrames};
+use super::lidar_pose_noise::lidar_pose_covariance_at;
 use super::noise_rounds::calibration_moved;
 use super::refine::{scale_key, EXTRINSIC_KEY, TIME_OFFSET_KEY};
 use nalgebra::{DMatrix, Matrix6};
@@ -182,13 +183,7 @@ pub enum FusionError {
 }
 
 fn lidar_cov_at(input: &FusionInput, settings: &FusionSettings, t: f64) -> Matrix6<f64> {
-    match input.lidar_covariances {
-        Some(c) if !c.is_empty() => {
-            let i = input.lidar.stamps().partition_point(|&s| s < t).min(c.len() - 1);
-            c[i]
-        }
-        _ => settings.lidar_pose_covariance,
-    }
+    lidar_pose_covariance_at(input.lidar.stamps(), input.lidar_covariances, &settings.lidar_pose_covariance, t)
 }
 
 /// The factors at the current values (noise propagated there).

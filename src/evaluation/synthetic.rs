@@ -4,8 +4,10 @@
 //! # Model
 //!
 //! The rig body follows `T_w_l(t)` (the LiDAR pose): a handheld walk (1.2 m/s around a loop of
-//! radius 10 m with vertical sway, roll / pitch ±12° and head turns) or a ground robot (the
-//! same path, yaw only, constant height). The LiDAR odometry samples it at `lidar_rate_hz`
+//! radius 10 m with vertical sway, roll / pitch ±12° and head turns), a ground robot (the
+//! same path, yaw only, constant height) or a car ([`road_course_pose`]: straights of 150 m
+//! joined by 90° turns of radius 15 m, at a constant speed, with the slight pitch and roll of
+//! a road). The LiDAR odometry samples it at `lidar_rate_hz`
 //! with per-pose noise (right perturbation, `σ_r` rad, `σ_t` m). The camera
 //! `T_w_c(t) = T_w_l(t) X` is seen by visual odometry on its own clock `τ = t − δ`
 //! (`t_lidar = t_camera + δ`) at `camera_rate_hz`, in the world of its first pose
@@ -74,6 +76,9 @@ pub struct Scenario {
     pub camera_noise: (f64, f64),
     /// Angular excitation factor (1: the handheld default; 0.1: low excitation).
     pub excitation: f64,
+    /// `Some(v)`: a car on the road course at `v` m/s instead of the handheld loop
+    /// ([`road_course_pose`]).
+    pub vehicle_speed_mps: Option<f64>,
     /// VO failures.
     pub failures: Vec<VoFailure>,
 }
@@ -101,12 +106,29 @@ impl Scenario {
             lidar_noise: (0.0005, 0.002),
             camera_noise: (0.001, 0.003),
             excitation: 1.0,
+            vehicle_speed_mps: None,
             failures: Vec::new(),
+        }
+    }
+
+    /// A 60 s drive at 15 m/s on the road course ([`road_course_pose`]): LiDAR 10 Hz, camera
+    /// 30 Hz with a monocular scale of 0.5, a roof-rack lever arm of ~0.6 m, the handheld's
+    /// noise.
+    pub fn vehicle(seed: u64) -> Self {
+        Self {
+            duration_s: 60.0,
+            scale: 0.5,
+            extrinsic: SE3::new(SO3::exp(&Vector3::new(-1.2, 0.1, -1.5)), Vector3::new(0.45, -0.3, 0.25)),
+            vehicle_speed_mps: Some(15.0),
+            ..Self::handheld(seed)
         }
     }
 
     /// The body (LiDAR) pose at time `t`.
     pub fn body_pose(&self, t: f64) -> SE3 {
+        if let Some(v) = self.vehicle_speed_mps {
+            return road_course_pose(v * t);
+        }
         let w = 1.2 / 10.0;
         let e = self.excitation;
         let p = Vector3::new(
@@ -188,6 +210,38 @@ impl Scenario {
         }
         (lidar, Trajectory { stamps, poses, ..Trajectory::default() })
     }
+}
+
+/// The pose of a car after `distance` metres on a road course: straights of 150 m joined by 90°
+/// left turns of radius 15 m (x forward, z up), with the road's slight pitch (±1°, over 40 m)
+/// and roll (±0.6°, over 55 m) and a 0.2 m rise and fall over 120 m.
+pub fn road_course_pose(distance: f64) -> SE3 {
+    const STRAIGHT: f64 = 150.0;
+    const RADIUS: f64 = 15.0;
+    let turn = std::f64::consts::FRAC_PI_2 * RADIUS;
+    let (mut yaw, mut p) = (0.0f64, Vector3::zeros());
+    let mut left = distance.max(0.0);
+    while left > 0.0 {
+        let dir = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+        if left <= STRAIGHT {
+            p += dir * left;
+            break;
+        }
+        p += dir * STRAIGHT;
+        left -= STRAIGHT;
+        let centre = p + Vector3::new(-yaw.sin(), yaw.cos(), 0.0) * RADIUS;
+        yaw += left.min(turn) / RADIUS;
+        p = centre + Vector3::new(yaw.sin(), -yaw.cos(), 0.0) * RADIUS;
+        left -= turn;
+    }
+    let tau = std::f64::consts::TAU;
+    p.z = 0.2 * (tau * distance / 120.0).sin();
+    let pitch = 1f64.to_radians() * (tau * distance / 40.0).sin();
+    let roll = 0.6f64.to_radians() * (tau * distance / 55.0).sin();
+    let r = SO3::exp(&Vector3::new(0.0, 0.0, yaw))
+        .compose(&SO3::exp(&Vector3::new(0.0, pitch, 0.0)))
+        .compose(&SO3::exp(&Vector3::new(roll, 0.0, 0.0)));
+    SE3::new(r, p)
 }
 
 /// A standard normal sample (Box-Muller).
