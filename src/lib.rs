@@ -16,6 +16,7 @@ pub mod interrupt;
 pub mod output;
 pub mod simulate;
 pub mod solve;
+pub mod study;
 pub mod visualize;
 
 pub use rigcal_engine as engine;
