@@ -9,6 +9,7 @@ mod handeye;
 mod inspect_command;
 mod overlay_command;
 mod simulate_command;
+mod study_command;
 
 #[derive(Parser)]
 #[command(name = "rigcal", version, about = "Calibrate LiDAR / camera / IMU rigs on one factor-graph engine")]
@@ -47,6 +48,11 @@ enum Command {
     /// range (like `ros2 bag info`), a point cloud's fields and size, or a trajectory's poses,
     /// rate and extent.
     Inspect(inspect_command::Args),
+    /// A Monte-Carlo study of the trajectory calibration over a grid of trajectory generators
+    /// (motion, noise family, rates, scale, offset, failures): per cell and mode the RMS error,
+    /// bias, NEES with its 95 % interval, failures and the efficiency against the Cramér–Rao
+    /// bound. Prints the table and writes study.json and study.md into the output folder.
+    Study(study_command::Args),
 }
 
 /// An error in the user's input (file, config): exit code 2.
@@ -92,5 +98,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Simulate(args) => simulate_command::run(args),
         Command::Overlay(args) => overlay_command::run(args),
         Command::Inspect(args) => inspect_command::run(args),
+        Command::Study(args) => study_command::run(args),
     }
 }
