@@ -22,6 +22,11 @@ fn every_example_config_parses_and_loads_its_data() {
             rigcal::simulate::load_simulation_config(&path).unwrap_or_else(|e| panic!("{e}"));
             continue;
         }
+        if path.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("study")) {
+            // A study grid (`rigcal study`): it must parse and pass its range checks.
+            rigcal::study::grid::Grid::load(&path).unwrap_or_else(|e| panic!("{e}"));
+            continue;
+        }
         let loaded = load_config(&path).unwrap_or_else(|e| panic!("{e}"));
         assert!(!loaded.config.sensors.is_empty());
         if path.file_name().is_some_and(|n| n == "target_comparison.toml") {
