@@ -79,7 +79,13 @@ pub fn markdown(report: &StudyReport, command: &str, date: &str) -> String {
             };
             let (nees, ok) = match &m.nees {
                 Some(n) => (
-                    format!("{:.2} [{:.2}, {:.2}]{}", n.mean, n.interval.0, n.interval.1, if n.mean_dof < 6.0 { format!(" dof {:.1}", n.mean_dof) } else { String::new() }),
+                    format!(
+                        "{:.2} [{:.2}, {:.2}]{}",
+                        n.mean,
+                        n.interval.0,
+                        n.interval.1,
+                        if n.mean_dof < 6.0 { format!(" dof {:.1}", n.mean_dof) } else { String::new() }
+                    ),
                     if n.consistent { "yes" } else { "no" }.to_string(),
                 ),
                 None => ("n/a".into(), "n/a".into()),
@@ -109,7 +115,9 @@ pub fn markdown(report: &StudyReport, command: &str, date: &str) -> String {
         .cells
         .iter()
         .flat_map(|c| {
-            c.modes.iter().filter_map(move |m| m.first_failure.as_ref().map(|f| format!("- {} / {}: {f}", c.cell.name, m.mode)))
+            c.modes
+                .iter()
+                .filter_map(move |m| m.first_failure.as_ref().map(|f| format!("- {} / {}: {f}", c.cell.name, m.mode)))
         })
         .collect();
     if !failures.is_empty() {

@@ -23,15 +23,8 @@ fn quick_study_writes_json_and_markdown_and_prints_the_table() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("study");
     let grid = quick_grid();
-    let (code, stdout, stderr) = study(&[
-        grid.to_str().unwrap(),
-        "--runs",
-        "2",
-        "--modes",
-        "joint,baseline",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (code, stdout, stderr) =
+        study(&[grid.to_str().unwrap(), "--runs", "2", "--modes", "joint,baseline", "--out", out.to_str().unwrap()]);
     assert_eq!(code, 0, "stdout:\n{stdout}\nstderr:\n{stderr}");
     assert!(stdout.contains("tuning set"), "{stdout}");
     assert!(stdout.contains("| handheld-quick | joint | 2 |"), "{stdout}");
@@ -39,7 +32,8 @@ fn quick_study_writes_json_and_markdown_and_prints_the_table() {
     assert!(!stdout.contains("drone-quick"), "the held-out cell ran in the tuning set:\n{stdout}");
     let md = std::fs::read_to_string(out.join("study.md")).unwrap();
     assert!(md.contains("| cell | mode | runs |"));
-    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("study.json")).unwrap()).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("study.json")).unwrap()).unwrap();
     assert_eq!(json["set"], "tuning");
     assert_eq!(json["runs"], 2);
     let cells = json["cells"].as_array().unwrap();
@@ -63,8 +57,16 @@ fn held_out_flag_runs_only_the_held_out_cells() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("held");
     let grid = quick_grid();
-    let (code, stdout, stderr) =
-        study(&[grid.to_str().unwrap(), "--runs", "1", "--modes", "baseline", "--held-out", "--out", out.to_str().unwrap()]);
+    let (code, stdout, stderr) = study(&[
+        grid.to_str().unwrap(),
+        "--runs",
+        "1",
+        "--modes",
+        "baseline",
+        "--held-out",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.contains("held-out set") && stdout.contains("drone-quick (held out)"), "{stdout}");
     assert!(!stdout.contains("handheld-quick"), "{stdout}");
@@ -76,7 +78,11 @@ fn bad_grid_files_exit_2_naming_the_file_and_the_field() {
     let good = std::fs::read_to_string(quick_grid()).unwrap();
     let cases = [
         ("unknown.toml", good.replacen("seed = 1\n", "seed = 1\nspeed_mps = 3.0\n", 1), "speed_mps"),
-        ("value.toml", good.replacen("camera_rate_hz = 10.0", "camera_rate_hz = 100.0", 1), "cell[0] (handheld-quick).camera_rate_hz"),
+        (
+            "value.toml",
+            good.replacen("camera_rate_hz = 10.0", "camera_rate_hz = 100.0", 1),
+            "cell[0] (handheld-quick).camera_rate_hz",
+        ),
         ("family.toml", good.replacen("family = \"white\"", "family = \"pink\"", 1), "pink"),
     ];
     for (name, text, field) in cases {

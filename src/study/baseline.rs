@@ -63,7 +63,9 @@ fn angular_speeds(tr: &Trajectory) -> Vec<(f64, f64)> {
     tr.stamps
         .windows(2)
         .zip(tr.poses.windows(2))
-        .map(|(t, p)| (0.5 * (t[0] + t[1]), p[0].rotation.inverse().compose(&p[1].rotation).log().norm() / (t[1] - t[0])))
+        .map(|(t, p)| {
+            (0.5 * (t[0] + t[1]), p[0].rotation.inverse().compose(&p[1].rotation).log().norm() / (t[1] - t[0]))
+        })
         .collect()
 }
 
@@ -132,7 +134,10 @@ pub fn calibrate(lidar: &Trajectory, camera: &Trajectory, metric: bool) -> Resul
         h += b.rotation.log() * a.rotation.log().transpose();
     }
     let svd = h.svd(true, true);
-    let (u, vt) = (svd.u.ok_or(BaselineError::Degenerate("rotation SVD"))?, svd.v_t.ok_or(BaselineError::Degenerate("rotation SVD"))?);
+    let (u, vt) = (
+        svd.u.ok_or(BaselineError::Degenerate("rotation SVD"))?,
+        svd.v_t.ok_or(BaselineError::Degenerate("rotation SVD"))?,
+    );
     let v = vt.transpose();
     let d = (v * u.transpose()).determinant().signum();
     let rx = v * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * u.transpose();
@@ -161,10 +166,13 @@ pub fn calibrate(lidar: &Trajectory, camera: &Trajectory, metric: bool) -> Resul
     let (sr, st) = (0.2f64.to_radians(), 0.01);
     let residual = |x: &SE3, l: f64, (a, b): &(SE3, SE3)| {
         let rot = a.rotation.compose(&x.rotation).inverse().compose(&x.rotation.compose(&b.rotation)).log() / sr;
-        let tr = (a.rotation.act(&x.translation) + a.translation - x.rotation.act(&b.translation) * l - x.translation) / st;
+        let tr =
+            (a.rotation.act(&x.translation) + a.translation - x.rotation.act(&b.translation) * l - x.translation) / st;
         Vector6::new(rot.x, rot.y, rot.z, tr.x, tr.y, tr.z)
     };
-    let cost = |x: &SE3, l: f64| pairs.iter().map(|p| 2.0 * ((1.0 + residual(x, l, p).norm_squared()).sqrt() - 1.0)).sum::<f64>();
+    let cost = |x: &SE3, l: f64| {
+        pairs.iter().map(|p| 2.0 * ((1.0 + residual(x, l, p).norm_squared()).sqrt() - 1.0)).sum::<f64>()
+    };
     let np = if metric { 6 } else { 7 };
     let moved = |x: &SE3, l: f64, d: &DVector<f64>| {
         (x.compose(&SE3::exp(&Vector6::from_fn(|i, _| d[i]))), if np == 7 { l + d[6] } else { l })
@@ -220,7 +228,13 @@ mod tests {
 
     #[test]
     fn baseline_recovers_the_extrinsic_on_a_low_noise_cell() {
-        let noise = |f| NoiseSpec { family: f, rotation_deg: 0.01, translation_mm: 1.0, step_percent: 0.0, drift_deg_per_m: 0.0 };
+        let noise = |f| NoiseSpec {
+            family: f,
+            rotation_deg: 0.01,
+            translation_mm: 1.0,
+            step_percent: 0.0,
+            drift_deg_per_m: 0.0,
+        };
         let cell = Cell {
             name: "low-noise".into(),
             held_out: false,
@@ -242,7 +256,11 @@ mod tests {
         let g = generate(&cell, 1, true);
         let r = calibrate(&g.lidar, &g.camera, false).unwrap();
         let e = g.truth.extrinsic.between(&r.extrinsic).log();
-        assert!(e.fixed_rows::<3>(0).norm().to_degrees() < 0.05, "rotation error {}°", e.fixed_rows::<3>(0).norm().to_degrees());
+        assert!(
+            e.fixed_rows::<3>(0).norm().to_degrees() < 0.05,
+            "rotation error {}°",
+            e.fixed_rows::<3>(0).norm().to_degrees()
+        );
         assert!(e.fixed_rows::<3>(3).norm() < 0.005, "translation error {} m", e.fixed_rows::<3>(3).norm());
         assert!((r.scale / 1.7 - 1.0).abs() < 0.005, "scale {}", r.scale);
         assert!((r.time_offset_s - 0.03).abs() < 0.002, "δ {}", r.time_offset_s);

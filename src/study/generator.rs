@@ -237,14 +237,19 @@ impl Motion {
                 let heading_speed = |t: f64| -> (f64, f64) {
                     match kind {
                         MotionKind::Handheld => (
-                            0.9 * (0.05 * t + ph[0]).sin() + 0.5 * (0.13 * t + ph[1]).sin() + 0.3 * (0.31 * t + ph[2]).sin(),
+                            0.9 * (0.05 * t + ph[0]).sin()
+                                + 0.5 * (0.13 * t + ph[1]).sin()
+                                + 0.3 * (0.31 * t + ph[2]).sin(),
                             1.2 + 0.15 * (0.4 * t + ph[3]).sin(),
                         ),
-                        MotionKind::Slow => {
-                            (0.4 * (0.03 * t + ph[0]).sin() + 0.2 * (0.07 * t + ph[1]).sin(), 0.2 + 0.03 * (0.2 * t + ph[2]).sin())
-                        }
+                        MotionKind::Slow => (
+                            0.4 * (0.03 * t + ph[0]).sin() + 0.2 * (0.07 * t + ph[1]).sin(),
+                            0.2 + 0.03 * (0.2 * t + ph[2]).sin(),
+                        ),
                         _ => (
-                            0.8 * (0.06 * t + ph[0]).sin() + 0.6 * (0.17 * t + ph[1]).sin() + 0.2 * (0.5 * t + ph[2]).sin(),
+                            0.8 * (0.06 * t + ph[0]).sin()
+                                + 0.6 * (0.17 * t + ph[1]).sin()
+                                + 0.2 * (0.5 * t + ph[2]).sin(),
                             0.6 + 0.2 * (0.2 * t + ph[3]).sin(),
                         ),
                     }
@@ -283,7 +288,11 @@ impl Motion {
             MotionKind::Drone => {
                 let w = 2.0 * PI / 20.0;
                 let (a, b, c) = (12.0, 10.0, 2.0);
-                let p = Vector3::new(a * (w * t).sin(), 0.5 * b * (2.0 * w * t).sin(), 10.0 + c * (1.5 * w * t + ph[0]).sin());
+                let p = Vector3::new(
+                    a * (w * t).sin(),
+                    0.5 * b * (2.0 * w * t).sin(),
+                    10.0 + c * (1.5 * w * t + ph[0]).sin(),
+                );
                 let acc = Vector3::new(
                     -a * w * w * (w * t).sin(),
                     -2.0 * b * w * w * (2.0 * w * t).sin(),
@@ -396,7 +405,8 @@ pub fn generate(cell: &Cell, seed: u64, noise: bool) -> Generated {
     let (lidar_poses, lidar_sigma): (Vec<SE3>, Vec<(f64, f64)>) = match ln.family {
         Family::White => (0..n_l)
             .map(|i| {
-                let d = if i > 0 { step(&lidar_true[i - 1], &lidar_true[i]) } else { step(&lidar_true[0], &lidar_true[1]) };
+                let d =
+                    if i > 0 { step(&lidar_true[i - 1], &lidar_true[i]) } else { step(&lidar_true[0], &lidar_true[1]) };
                 let s = sigma(ln, d, 1.0);
                 (lidar_true[i].compose(&draw(&mut lidar_rng, s, on)), s)
             })
@@ -406,7 +416,8 @@ pub fn generate(cell: &Cell, seed: u64, noise: bool) -> Generated {
             let mut sig = Vec::with_capacity(n_l);
             for i in 0..n_l - 1 {
                 let s = sigma(ln, step(&lidar_true[i], &lidar_true[i + 1]), 1.0);
-                let next = poses[i].compose(&lidar_true[i].between(&lidar_true[i + 1])).compose(&draw(&mut lidar_rng, s, on));
+                let next =
+                    poses[i].compose(&lidar_true[i].between(&lidar_true[i + 1])).compose(&draw(&mut lidar_rng, s, on));
                 poses.push(next);
                 sig.push(s);
             }
@@ -668,7 +679,9 @@ impl Layout<'_> {
 
     fn step(&self, p: Param) -> f64 {
         match p {
-            Param::Global(i) if self.scale.contains(&Some(i)) => 1e-6 * self.g.truth.scales.iter().cloned().fold(1.0, f64::max),
+            Param::Global(i) if self.scale.contains(&Some(i)) => {
+                1e-6 * self.g.truth.scales.iter().cloned().fold(1.0, f64::max)
+            }
             _ => 1e-6,
         }
     }
@@ -687,7 +700,8 @@ pub fn cramer_rao_bound(cell: &Cell, seed: u64) -> Result<CramerRao, FisherError
         i
     };
     let scale: Vec<Option<usize>> = (0..n_seg).map(|_| monocular.then(|| next(1))).collect();
-    let drift: Vec<Option<usize>> = (0..n_seg).map(|_| (monocular && cell.scale_drift != 0.0).then(|| next(1))).collect();
+    let drift: Vec<Option<usize>> =
+        (0..n_seg).map(|_| (monocular && cell.scale_drift != 0.0).then(|| next(1))).collect();
     let white_camera = cell.camera_noise.family == Family::White;
     let map: Vec<Option<usize>> = (0..n_seg).map(|_| white_camera.then(|| next(6))).collect();
     // Banded: LiDAR poses and exposure times merged in time order.
@@ -734,8 +748,11 @@ pub fn cramer_rao_bound(cell: &Cell, seed: u64) -> Result<CramerRao, FisherError
         }
         Family::RandomWalk => {
             for i in 0..n_l - 1 {
-                let params: Vec<Param> =
-                    [l.lidar[i], l.lidar[i + 1]].iter().flatten().flat_map(|&b| (b..b + 6).map(Param::Banded)).collect();
+                let params: Vec<Param> = [l.lidar[i], l.lidar[i + 1]]
+                    .iter()
+                    .flatten()
+                    .flat_map(|&b| (b..b + 6).map(Param::Banded))
+                    .collect();
                 add(&mut problem, params, &|a: &At| {
                     let pred = a.lidar(i).between(&a.lidar(i + 1));
                     whiten(pred.between(&lm[i].between(&lm[i + 1])).log(), g.model.lidar_sigma[i])
@@ -783,7 +800,8 @@ mod tests {
     use crate::study::grid::{ExtrinsicSpec, NoiseSpec};
 
     fn cell(motion: MotionKind, family: Family) -> Cell {
-        let noise = NoiseSpec { family, rotation_deg: 0.05, translation_mm: 5.0, step_percent: 0.0, drift_deg_per_m: 0.0 };
+        let noise =
+            NoiseSpec { family, rotation_deg: 0.05, translation_mm: 5.0, step_percent: 0.0, drift_deg_per_m: 0.0 };
         Cell {
             name: "test".into(),
             held_out: false,
@@ -828,7 +846,8 @@ mod tests {
         // 300 runs × 3 components: the sample variance's relative σ is √(2/900) ≈ 5 %; the
         // bounds are > 6 σ away from the expected ratios (10 and 1).
         let sigma2 = 0.05f64.to_radians().powi(2);
-        let (rw_100, rw_1000) = (endpoint_variance(Family::RandomWalk, 100, 300), endpoint_variance(Family::RandomWalk, 1000, 300));
+        let (rw_100, rw_1000) =
+            (endpoint_variance(Family::RandomWalk, 100, 300), endpoint_variance(Family::RandomWalk, 1000, 300));
         let ratio = rw_1000 / rw_100;
         assert!((6.5..14.0).contains(&ratio), "random walk: variance ratio {ratio}");
         assert!((rw_1000 / (1000.0 * sigma2) - 1.0).abs() < 0.3, "random walk: {rw_1000} vs {}", 1000.0 * sigma2);
@@ -846,7 +865,13 @@ mod tests {
         let g = generate(&c, 3, true);
         assert!(g.camera.stamps.windows(2).all(|w| w[1] > w[0]));
         // The jitter is there: stamps deviate from the exposure times minus δ.
-        let dev: f64 = g.camera.stamps.iter().zip(&g.model.camera_times).map(|(s, t)| (t - c.time_offset_s - s).abs()).sum::<f64>()
+        let dev: f64 = g
+            .camera
+            .stamps
+            .iter()
+            .zip(&g.model.camera_times)
+            .map(|(s, t)| (t - c.time_offset_s - s).abs())
+            .sum::<f64>()
             / g.camera.stamps.len() as f64;
         assert!(dev > 3e-3 && dev < 10e-3, "mean |jitter| {dev}");
     }
@@ -876,7 +901,9 @@ mod tests {
     #[test]
     fn handheld_walks_at_its_speed_and_planar_only_yaws() {
         let m = Motion::new(MotionKind::Handheld, 2, 60.0);
-        let d = (0..600).map(|k| (m.pose((k + 1) as f64 * 0.1).translation - m.pose(k as f64 * 0.1).translation).norm()).sum::<f64>();
+        let d = (0..600)
+            .map(|k| (m.pose((k + 1) as f64 * 0.1).translation - m.pose(k as f64 * 0.1).translation).norm())
+            .sum::<f64>();
         assert!((1.0..1.45).contains(&(d / 60.0)), "mean speed {}", d / 60.0);
         let p = Motion::new(MotionKind::Planar, 2, 60.0);
         for k in 0..100 {

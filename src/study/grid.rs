@@ -256,7 +256,9 @@ impl Grid {
                 range(&format!("{which}.translation_mm"), n.translation_mm, 0.0, 500.0, " mm")?;
                 range(&format!("{which}.step_percent"), n.step_percent, 0.0, 20.0, " %")?;
                 range(&format!("{which}.drift_deg_per_m"), n.drift_deg_per_m, 0.0, 5.0, "°/m")?;
-                if (n.rotation_deg == 0.0 && n.drift_deg_per_m == 0.0) || (n.translation_mm == 0.0 && n.step_percent == 0.0) {
+                if (n.rotation_deg == 0.0 && n.drift_deg_per_m == 0.0)
+                    || (n.translation_mm == 0.0 && n.step_percent == 0.0)
+                {
                     return Err(bad(
                         f(which),
                         "expected some rotation and some translation noise (the bound needs positive σ)".into(),
@@ -266,7 +268,13 @@ impl Grid {
             let mut last_end = 2.0;
             for (k, x) in c.failures.iter().enumerate() {
                 let name = |s: &str| format!("failures[{k}].{s}");
-                range(&name("at_s"), x.at_s, last_end, c.duration_s - 10.0, " s (after the previous failure, 10 s before the end)")?;
+                range(
+                    &name("at_s"),
+                    x.at_s,
+                    last_end,
+                    c.duration_s - 10.0,
+                    " s (after the previous failure, 10 s before the end)",
+                )?;
                 range(&name("gap_s"), x.gap_s, 0.0, 10.0, " s")?;
                 match (x.kind, x.scale) {
                     (FailureKind::Relocalization, Some(s)) if !c.camera_metric => {
@@ -285,7 +293,10 @@ impl Grid {
                     }
                     (FailureKind::Gap, None) => {}
                     (FailureKind::Gap, Some(_)) => {
-                        return Err(bad(f(&name("scale")), "a gap keeps the map: `scale` is for relocalizations".into()))
+                        return Err(bad(
+                            f(&name("scale")),
+                            "a gap keeps the map: `scale` is for relocalizations".into(),
+                        ))
                     }
                 }
                 last_end = x.at_s + x.gap_s + 5.0;

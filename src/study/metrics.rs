@@ -47,7 +47,10 @@
 //!
 //! `η_rot = RMS_rot / √tr(CRB_ωω)`, `η_trans = RMS_trans / √tr(CRB_vv)`: 1 for an efficient
 //! unbiased estimator, larger for a worse one. Unobservable directions of the bound are
-//! projected out of the errors first.
+//! projected out of the errors first. The bound holds for unbiased estimators of the model's
+//! parameters: an estimator that holds a weak direction at a value (a prior) is biased there and
+//! may come out below 1 along it, and with `N` runs the RMS itself scatters by about
+//! `1/√(2 N · 3)` (13 % for 10 runs).
 
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, SymmetricEigen, Vector3, Vector6};
 use serde::Serialize;
@@ -141,7 +144,8 @@ impl FisherProblem {
         let (ng, nb) = (self.globals, self.banded);
         let mut bw = 0usize;
         for (params, _) in &self.blocks {
-            let b: Vec<usize> = params.iter().filter_map(|p| if let Param::Banded(i) = p { Some(*i) } else { None }).collect();
+            let b: Vec<usize> =
+                params.iter().filter_map(|p| if let Param::Banded(i) = p { Some(*i) } else { None }).collect();
             if let (Some(lo), Some(hi)) = (b.iter().min(), b.iter().max()) {
                 bw = bw.max(hi - lo);
             }

@@ -183,7 +183,8 @@ pub struct StudyReport {
 
 /// The generator seed of run `r` of the cell with seed `cell_seed`.
 pub fn run_seed(study_seed: u64, cell_seed: u64, r: usize) -> u64 {
-    let mut z = study_seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ cell_seed.wrapping_mul(0xbf58_476d_1ce4_e5b9) ^ r as u64;
+    let mut z =
+        study_seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ cell_seed.wrapping_mul(0xbf58_476d_1ce4_e5b9) ^ r as u64;
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
     z ^ (z >> 31)
@@ -248,7 +249,15 @@ fn run_one(cell: &Cell, g: &generator::Generated, seed: u64, mode: StudyMode) ->
 }
 
 fn failed(seed: u64, message: String) -> RunRecord {
-    RunRecord { seed, error: None, nees: None, weak: 0, time_offset_error_s: None, scale_error: None, failure: Some(message) }
+    RunRecord {
+        seed,
+        error: None,
+        nees: None,
+        weak: 0,
+        time_offset_error_s: None,
+        scale_error: None,
+        failure: Some(message),
+    }
 }
 
 fn rms(v: impl Iterator<Item = f64>) -> Option<f64> {
@@ -258,7 +267,8 @@ fn rms(v: impl Iterator<Item = f64>) -> Option<f64> {
 
 /// The aggregate of `records`, with the bound's unobservable directions projected out.
 fn aggregate(mode: StudyMode, records: Vec<RunRecord>, bound: Option<&CramerRao>) -> ModeReport {
-    let errors: Vec<Vector6<f64>> = records.iter().filter_map(|r| r.error.map(|e| Vector6::from_column_slice(&e))).collect();
+    let errors: Vec<Vector6<f64>> =
+        records.iter().filter_map(|r| r.error.map(|e| Vector6::from_column_slice(&e))).collect();
     let unobservable = bound.map(|b| b.unobservable.clone()).unwrap_or_default();
     let stats = (!errors.is_empty()).then(|| error_stats(&errors, &unobservable));
     let (er, et) = match (stats.as_ref(), bound) {
@@ -292,7 +302,11 @@ fn aggregate(mode: StudyMode, records: Vec<RunRecord>, bound: Option<&CramerRao>
         efficiency_translation: et,
         rms_time_offset_ms: rms(records.iter().filter_map(|r| r.time_offset_error_s)).map(|v| 1e3 * v),
         rms_scale_percent: rms(records.iter().filter_map(|r| r.scale_error)).map(|v| 1e2 * v),
-        mean_weak: if ok > 0 { records.iter().filter(|r| r.error.is_some()).map(|r| r.weak as f64).sum::<f64>() / ok as f64 } else { 0.0 },
+        mean_weak: if ok > 0 {
+            records.iter().filter(|r| r.error.is_some()).map(|r| r.weak as f64).sum::<f64>() / ok as f64
+        } else {
+            0.0
+        },
         run_records: records,
     }
 }
