@@ -739,10 +739,10 @@ pub fn cramer_rao_bound(cell: &Cell, seed: u64) -> Result<CramerRao, FisherError
     let lm = &g.lidar.poses;
     match cell.lidar_noise.family {
         Family::White => {
-            for i in 0..n_l {
+            for (i, measured) in lm.iter().enumerate() {
                 let b = l.lidar[i].expect("white LiDAR poses are parameters");
                 add(&mut problem, (b..b + 6).map(Param::Banded).collect(), &|a: &At| {
-                    whiten(a.lidar(i).between(&lm[i]).log(), g.model.lidar_sigma[i])
+                    whiten(a.lidar(i).between(measured).log(), g.model.lidar_sigma[i])
                 })?;
             }
         }
