@@ -233,3 +233,22 @@ fn a_car_on_straights_and_turns_is_one_vo_segment_in_every_mode() {
         assert!(weak_translation || e.translation_m < 0.05, "{mode}: {e:?}, weak {:?}", r.weak);
     }
 }
+
+/// Noise-free trajectories: the noise estimated from the data is ~0, so the reported 3σ is far
+/// below 0.01° and 1 mm, and the estimate is the truth, in every mode.
+#[test]
+fn noise_free_input_gives_the_truth_with_a_tiny_three_sigma() {
+    use rigcal::calibrate::pipeline::{calibrate_trajectories, Mode, PipelineSettings};
+    use rigcal::evaluation::CalibrationError;
+    let s = Scenario { duration_s: 60.0, ..scenario(4, false, 0.02, 1.7, 0.0) };
+    let (lidar, camera) = s.generate();
+    for mode in [Mode::TwoStage, Mode::Joint, Mode::SlidingWindow] {
+        let settings = PipelineSettings { mode, ..PipelineSettings::default() };
+        let r = calibrate_trajectories(&lidar, &camera, &settings, &mut |_| {}).unwrap();
+        assert!(r.noise.is_some(), "{mode}: {:?}", r.warnings);
+        let e = CalibrationError::between(&s.extrinsic, &r.extrinsic);
+        assert!(e.rotation_deg < 0.005 && e.translation_m < 1e-4, "{mode}: {e:?}");
+        let (rot, trans) = r.three_sigma();
+        assert!(rot.iter().all(|v| *v < 0.01) && trans.iter().all(|v| *v < 1e-3), "{mode}: 3σ {rot:?} {trans:?}");
+    }
+}
