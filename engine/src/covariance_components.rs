@@ -224,13 +224,13 @@ pub fn estimate_covariance_components(
             if let Some(j) = &o.jacobian {
                 h += j.transpose() * wi * j;
             }
+            let wj = o.jacobian.as_ref().map(|j| wi * j);
             for (k, q) in &o.components {
-                let wq = wi * q;
                 num[*k] += wr.dot(&(q * &wr));
-                den[*k] += wq.trace();
-                if let Some(j) = &o.jacobian {
-                    let wj = wi * j;
-                    g[*k] += wj.transpose() * q * &wj;
+                // tr(W Q) without forming the product (both symmetric).
+                den[*k] += wi.component_mul(q).sum();
+                if let Some(wj) = &wj {
+                    g[*k] += wj.transpose() * q * wj;
                 }
             }
         }

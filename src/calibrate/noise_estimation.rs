@@ -44,6 +44,11 @@ pub const PAIR_INTERVALS_S: [f64; 4] = [0.3, 1.0, 3.0, 8.0];
 pub const OUTLIER_CHI2: f64 = 22.458;
 /// A component's variance is kept at or above this share of its starting value.
 pub const FLOOR_SHARE: f64 = 1e-10;
+/// The fixed point's settings: the split of components the data do not tell apart creeps along
+/// its ridge and would not meet the tolerance, so the updates are capped (the cap hardly moves
+/// the sums the covariance uses).
+const ESTIMATOR_OPTIONS: CovarianceComponentOptions =
+    CovarianceComponentOptions { max_iterations: 200, tolerance: 1e-6 };
 
 /// One motion pair of the estimate: camera stamps (camera clock) and VO segment.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -223,7 +228,7 @@ pub fn estimate_trajectory_noise(
         if obs.len() < 10 {
             return Err(NoiseEstimationError::TooFewPairs(obs.len()));
         }
-        let e = estimate_covariance_components(&obs, &theta, &floors, &CovarianceComponentOptions::default())?;
+        let e = estimate_covariance_components(&obs, &theta, &floors, &ESTIMATOR_OPTIONS)?;
         theta = e.variances.clone();
         // χ² of every pair under the fitted noise.
         let next: Vec<bool> = terms.iter().map(|t| chi2_at(t, &theta).is_some_and(|c| c < OUTLIER_CHI2)).collect();
