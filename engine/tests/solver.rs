@@ -2,6 +2,9 @@
 //! analytic Jacobians, robust kernels, marginal covariances against a dense inverse, every
 //! minimizer, determinism across thread counts, and the errors of malformed problems.
 
+mod common;
+
+use common::NumericBetween;
 use nalgebra::{DMatrix, DMatrixViewMut, Vector3, Vector6};
 use rand::{rngs::StdRng, Rng, SeedableRng};
 use rigcal_engine::factor::variable_as;
@@ -54,49 +57,6 @@ impl Factor for ExpCurve {
         self.residual(vars, residual)?;
         if let Some(j) = jacobian {
             central_difference_jacobian(vars, 1, 1e-7, j, |v, out| self.residual(v, out))?;
-        }
-        Ok(())
-    }
-}
-
-/// Relative pose `Log(Z⁻¹ T_i⁻¹ T_j)` with numeric Jacobians (the engine must not depend on
-/// the factors crate, so its tests carry their own).
-#[derive(Debug, Serialize, Deserialize)]
-struct NumericBetween {
-    keys: [Key; 2],
-    z: SE3,
-    noise: NoiseModel,
-}
-
-impl NumericBetween {
-    fn residual(&self, v: &[&dyn Variable], out: &mut [f64]) -> Result<(), FactorError> {
-        let a = variable_as::<SE3>(v, 0)?;
-        let b = variable_as::<SE3>(v, 1)?;
-        out.copy_from_slice(self.z.between(&a.between(b)).log().as_slice());
-        Ok(())
-    }
-}
-
-#[typetag::serde]
-impl Factor for NumericBetween {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
-    fn residual_dim(&self) -> usize {
-        6
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn evaluate(
-        &self,
-        vars: &[&dyn Variable],
-        residual: &mut [f64],
-        jacobian: Option<DMatrixViewMut<'_, f64>>,
-    ) -> Result<(), FactorError> {
-        self.residual(vars, residual)?;
-        if let Some(j) = jacobian {
-            central_difference_jacobian(vars, 6, 1e-6, j, |v, out| self.residual(v, out))?;
         }
         Ok(())
     }

@@ -15,12 +15,10 @@
 
 mod common;
 
-use common::LinearFactor;
+use common::{LinearFactor, NumericBetween};
 use nalgebra::{DMatrix, DMatrixViewMut, DVector, Vector6};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use rigcal_engine::factor::variable_as;
-use rigcal_engine::numeric::central_difference_jacobian;
 use rigcal_engine::{
     estimate_variance_components, Factor, FactorError, FactorGraph, Key, NoiseGroups, NoiseModel, Optimizer,
     RobustKernel, SolverOptions, Values, Variable, VariablePrior, VarianceComponentError, VarianceComponentOptions,
@@ -305,49 +303,6 @@ fn redundancies_add_up_to_rows_minus_free_parameters() {
 // Nonlinear: SE(3) pose graph
 // ---------------------------------------------------------------------------------------------
 
-/// `r = Log(z⁻¹ · x_i⁻¹ x_j)`, central-difference Jacobian.
-#[derive(Debug, Serialize, Deserialize)]
-struct Between {
-    keys: [Key; 2],
-    z: SE3,
-    noise: NoiseModel,
-}
-
-impl Between {
-    fn residual(&self, vars: &[&dyn Variable], out: &mut [f64]) -> Result<(), FactorError> {
-        let xi = variable_as::<SE3>(vars, 0)?;
-        let xj = variable_as::<SE3>(vars, 1)?;
-        let e = self.z.between(&xi.between(xj)).log();
-        out.copy_from_slice(e.as_slice());
-        Ok(())
-    }
-}
-
-#[typetag::serde(name = "VceTestBetweenSE3")]
-impl Factor for Between {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
-    fn residual_dim(&self) -> usize {
-        6
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn evaluate(
-        &self,
-        vars: &[&dyn Variable],
-        residual: &mut [f64],
-        jacobian: Option<DMatrixViewMut<'_, f64>>,
-    ) -> Result<(), FactorError> {
-        self.residual(vars, residual)?;
-        if let Some(j) = jacobian {
-            central_difference_jacobian(vars, 6, 1e-6, j, |v, out| self.residual(v, out))?;
-        }
-        Ok(())
-    }
-}
-
 const SIGMA_R_NOMINAL: f64 = 0.01;
 const SIGMA_T_NOMINAL: f64 = 0.05;
 
@@ -398,7 +353,7 @@ fn pose_graph(n: usize, seed: u64, k_r: f64, k_t: f64) -> PoseGraph {
             let z = truth[k - 1].between(&truth[k]).compose(&noise(&mut rng));
             groups.assign_rows(graph.len(), 0..3, rot);
             groups.assign_rows(graph.len(), 3..6, trans);
-            graph.add(Between { keys: [Key(k as u64 - 1), Key(k as u64)], z, noise: nominal.clone() });
+            graph.add(NumericBetween { keys: [Key(k as u64 - 1), Key(k as u64)], z, noise: nominal.clone() });
         }
     }
     PoseGraph { graph: Arc::new(graph), groups, initial, truth }

@@ -216,9 +216,7 @@ fn check(t: &Trajectory, side: Side) -> Result<(), AssociationError> {
 }
 
 fn median_period(stamps: &[f64]) -> f64 {
-    let mut d: Vec<f64> = stamps.windows(2).map(|w| w[1] - w[0]).collect();
-    d.sort_by(f64::total_cmp);
-    d[d.len() / 2]
+    median_of(stamps.windows(2).map(|w| w[1] - w[0]).collect()).unwrap_or(0.0)
 }
 
 fn gaps_of(stamps: &[f64], max_gap: f64, side: Side, shift: f64) -> Vec<Gap> {

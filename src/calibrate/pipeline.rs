@@ -696,10 +696,11 @@ fn run_stages(
         first
     };
     let inliers = refined.inliers.iter().filter(|&&b| b).count();
-    // The joint and sliding-window problems weight their factors with the configured noise; the
-    // estimated noise's level reaches them as the ratio of the hand-eye covariances at the
-    // estimated and at the configured noise (geometric mean over the six axes), times the
-    // residuals' correlation factor. Without an estimate: the variance factor (≥ 1) instead.
+    // The joint and sliding-window problems weight their factors with the configured noise; their
+    // own σ of δ (in the consistency test below) and, without a noise estimate, their covariance
+    // are scaled to the data's noise level: the ratio of the hand-eye covariances at the estimated
+    // and at the configured noise (geometric mean over the six axes), or without an estimate the
+    // variance factor (≥ 1), times the residuals' correlation factor.
     let noise_level = if noise.is_some() {
         let at_estimate = refined.covariance / refined.correlation_factor;
         let ratio = at_estimate.determinant() / configured_covariance.determinant();

@@ -192,15 +192,10 @@ impl TrajectoryNoise {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::evaluation::synthetic::gauss;
     use nalgebra::Vector3;
-    use rand::{rngs::StdRng, Rng, SeedableRng};
+    use rand::{rngs::StdRng, SeedableRng};
     use rigcal_engine::SO3;
-
-    fn gauss(rng: &mut StdRng) -> f64 {
-        let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
-        let u2: f64 = rng.random_range(0.0..1.0);
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
 
     /// Monte-Carlo of the definition: jitter on both poses, a walk of `n` increments of `dt`
     /// between them, against the closed form.

@@ -4,12 +4,16 @@
 //! `A_i`. Linear-Gaussian problems (exact from any linearization point), coordinate differences
 //! that leave chosen coordinates unmeasured (rank-deficient systems) and gauge-free chains are
 //! all instances of it.
+//!
+//! [`NumericBetween`]: the SE(3) relative pose `Log(Z⁻¹ T_i⁻¹ T_j)` with central-difference
+//! Jacobians (the engine must not depend on the factors crate, so its tests carry their own).
 
 #![allow(dead_code)]
 
 use nalgebra::{DMatrix, DMatrixViewMut, DVector};
 use rigcal_engine::factor::variable_as;
-use rigcal_engine::{Factor, FactorError, Key, NoiseModel, Variable, VectorVariable};
+use rigcal_engine::numeric::central_difference_jacobian;
+use rigcal_engine::{Factor, FactorError, Key, NoiseModel, Variable, VectorVariable, SE3};
 use serde::{Deserialize, Serialize};
 
 /// `r = Σ_i A_i x_i − z` (module documentation).
@@ -78,6 +82,52 @@ impl Factor for LinearFactor {
                 j.columns_mut(o, a.ncols()).copy_from(a);
                 o += a.ncols();
             }
+        }
+        Ok(())
+    }
+}
+
+/// `r = Log(z⁻¹ · x_i⁻¹ x_j)` on two SE(3) variables, central-difference Jacobian (module
+/// documentation).
+#[derive(Debug, Serialize, Deserialize)]
+pub struct NumericBetween {
+    /// `[x_i, x_j]`.
+    pub keys: [Key; 2],
+    /// The measured relative pose.
+    pub z: SE3,
+    /// Its noise.
+    pub noise: NoiseModel,
+}
+
+impl NumericBetween {
+    fn residual(&self, vars: &[&dyn Variable], out: &mut [f64]) -> Result<(), FactorError> {
+        let xi = variable_as::<SE3>(vars, 0)?;
+        let xj = variable_as::<SE3>(vars, 1)?;
+        out.copy_from_slice(self.z.between(&xi.between(xj)).log().as_slice());
+        Ok(())
+    }
+}
+
+#[typetag::serde(name = "EngineTestNumericBetweenSE3")]
+impl Factor for NumericBetween {
+    fn keys(&self) -> &[Key] {
+        &self.keys
+    }
+    fn residual_dim(&self) -> usize {
+        6
+    }
+    fn noise_model(&self) -> &NoiseModel {
+        &self.noise
+    }
+    fn evaluate(
+        &self,
+        vars: &[&dyn Variable],
+        residual: &mut [f64],
+        jacobian: Option<DMatrixViewMut<'_, f64>>,
+    ) -> Result<(), FactorError> {
+        self.residual(vars, residual)?;
+        if let Some(j) = jacobian {
+            central_difference_jacobian(vars, 6, 1e-6, j, |v, out| self.residual(v, out))?;
         }
         Ok(())
     }
