@@ -20,7 +20,7 @@
 //! a composite-likelihood one: still consistent (each term's marginal is right), with standard
 //! errors that are too small by the overlap.
 //!
-//! # Estimator (REML score equations, solved by a multiplicative fixed point)
+//! # Estimator (REML score equations: scoring with a line search, or a multiplicative update)
 //!
 //! The restricted log-likelihood's score for `θ_k` vanishes when
 //!
@@ -32,13 +32,22 @@
 //!
 //! (Koch 1999, ch. 3.6; the second term of `den_k` is the share of component `k` the fitted
 //! parameters absorb; without Jacobians it is left out, which is the maximum-likelihood
-//! equation). The iteration `θ_k ← θ_k · num_k / den_k` keeps every `θ_k` positive, has the
-//! score equations as its fixed point and, with one component, `F = 0` and `Q_i = I`, gives in
-//! one step the classical a-posteriori variance factor `rᵀr / (m − u)`. It stops when every
-//! relative change is below `tolerance`. Each `θ_k` is kept at or above `floors[k]` (a
-//! component that explains nothing would otherwise go to 0 only asymptotically, and an exact
-//! fit would make `Σ_i` singular).
+//! equation). Each update takes the better, by the (restricted) log-likelihood
+//! `−½ (Σ log det Σ_i + Σ r_iᵀ W_i r_i + log det H)`, of two candidates:
 //!
+//! * the multiplicative update `θ_k ← θ_k · num_k / den_k`, which keeps every `θ_k` positive,
+//!   has the score equations as its fixed point and, with one component, `F = 0` and `Q_i = I`,
+//!   gives in one step the classical a-posteriori variance factor `rᵀr / (m − u)`; alone it
+//!   converges slowly where components are nearly confounded (it creeps along the ridge);
+//! * a Fisher-scoring step in `φ = log θ` (`(I_φ + μ I) Δφ = s_φ`, `s_φ,k = ½ θ_k (num_k − den_k)`,
+//!   `I_φ,kl = θ_k θ_l I_kl`, `|Δφ_k| ≤ 2`), halved until it raises the likelihood.
+//!
+//! It stops when every relative change is below `tolerance`, or when an update changes the
+//! likelihood by less than `likelihood_tolerance` nats (far below what the data can tell: one
+//! standard error is ½ nat). Each `θ_k` is kept at or above `floors[k]` (a component that
+//! explains nothing would otherwise go to 0 only asymptotically, and an exact fit would make
+//! `Σ_i` singular). Six-row residuals are handled in fixed-size (stack) matrices.
+
 //! # What the data determine
 //!
 //! The (expected) Fisher information of `θ` is `I_kl = ½ Σ_i tr(W_i Q_ik W_i Q_il)`; its
@@ -52,7 +61,8 @@
 //! is estimable and its standard error is below half its value. Components at their floor are
 //! left out of the information (they are not estimated).
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::allocator::Allocator;
+use nalgebra::{Const, DMatrix, DVector, DefaultAllocator, Dim, Dyn, OMatrix, OVector, U6};
 
 /// One observation of [`estimate_covariance_components`].
 #[derive(Clone, Debug)]
@@ -74,11 +84,15 @@ pub struct CovarianceComponentOptions {
     pub max_iterations: usize,
     /// Stop when every `|θ_new / θ_old − 1|` is below this.
     pub tolerance: f64,
+    /// Or when one update changes the (restricted) log-likelihood by less than this, in nats.
+    /// Components the data do not tell apart creep along a ridge of the likelihood without
+    /// meeting `tolerance`; this stops them once nothing the data see changes.
+    pub likelihood_tolerance: f64,
 }
 
 impl Default for CovarianceComponentOptions {
     fn default() -> Self {
-        Self { max_iterations: 200, tolerance: 1e-6 }
+        Self { max_iterations: 200, tolerance: 1e-6, likelihood_tolerance: 1e-7 }
     }
 }
 
@@ -100,6 +114,9 @@ pub struct ComponentEstimate {
     /// (zero rows and columns for those at it), and the projector onto its range.
     inverse_information: DMatrix<f64>,
     range_projector: DMatrix<f64>,
+    /// The (restricted) log-likelihood at the estimate, up to a constant:
+    /// `−½ (Σ_i log det Σ_i + Σ_i r_iᵀ W_i r_i + log det H)` (`H` only with Jacobians).
+    pub log_likelihood: f64,
     /// Fixed-point updates made.
     pub iterations: usize,
     /// Whether the tolerance was reached.
@@ -162,20 +179,67 @@ fn check(obs: &[ComponentObservation], n: usize) -> Result<Option<usize>, Covari
     Ok(params)
 }
 
-/// `W_i = Σ_i(θ)⁻¹` of every observation.
-fn weights(obs: &[ComponentObservation], theta: &[f64]) -> Result<Vec<DMatrix<f64>>, CovarianceComponentError> {
-    obs.iter()
+/// An observation with its matrices in `D × D` storage (stack-allocated for a fixed `D`).
+struct Sized<D: Dim>
+where
+    DefaultAllocator: Allocator<D, D> + Allocator<D> + Allocator<D, Dyn>,
+{
+    residual: OVector<f64, D>,
+    known: OMatrix<f64, D, D>,
+    components: Vec<(usize, OMatrix<f64, D, D>)>,
+    jacobian: Option<OMatrix<f64, D, Dyn>>,
+}
+
+fn sized<D: Dim>(o: &ComponentObservation) -> Sized<D>
+where
+    DefaultAllocator: Allocator<D, D> + Allocator<D> + Allocator<D, Dyn>,
+{
+    let m = o.residual.len();
+    let d = D::from_usize(m);
+    let square = |a: &DMatrix<f64>| OMatrix::<f64, D, D>::from_iterator_generic(d, d, a.iter().copied());
+    Sized {
+        residual: OVector::<f64, D>::from_iterator_generic(d, Const::<1>, o.residual.iter().copied()),
+        known: o.known.as_ref().map(square).unwrap_or_else(|| OMatrix::<f64, D, D>::zeros_generic(d, d)),
+        components: o.components.iter().map(|(k, q)| (*k, square(q))).collect(),
+        jacobian: o
+            .jacobian
+            .as_ref()
+            .map(|j| OMatrix::<f64, D, Dyn>::from_iterator_generic(d, Dyn(j.ncols()), j.iter().copied())),
+    }
+}
+
+/// The weights `W_i` of every observation and `Σ_i log det Σ_i(θ)`.
+type Weights<D> = (Vec<OMatrix<f64, D, D>>, f64);
+
+/// `W_i = Σ_i(θ)⁻¹` of every observation and `Σ_i log det Σ_i(θ)`.
+fn weights<D: Dim>(obs: &[Sized<D>], theta: &[f64]) -> Result<Weights<D>, CovarianceComponentError>
+where
+    DefaultAllocator: Allocator<D, D> + Allocator<D> + Allocator<D, Dyn>,
+{
+    let mut log_det = 0.0;
+    let w = obs
+        .iter()
         .enumerate()
         .map(|(i, o)| {
-            let m = o.residual.len();
-            let mut s = o.known.clone().unwrap_or_else(|| DMatrix::zeros(m, m));
+            let mut s = o.known.clone();
             for (k, q) in &o.components {
                 s += q * theta[*k];
             }
             let s = (&s + s.transpose()) * 0.5;
-            s.cholesky().map(|c| c.inverse()).ok_or(CovarianceComponentError::Singular(i))
+            let c = s.cholesky().ok_or(CovarianceComponentError::Singular(i))?;
+            log_det += c.l_dirty().diagonal().iter().map(|l| 2.0 * l.ln()).sum::<f64>();
+            Ok(c.inverse())
         })
-        .collect()
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok((w, log_det))
+}
+
+/// `tr(A B)` of two matrices of the same shape, `A` symmetric, without forming the product.
+fn trace_of_product<D: Dim>(a: &OMatrix<f64, D, D>, b: &OMatrix<f64, D, D>) -> f64
+where
+    DefaultAllocator: Allocator<D, D>,
+{
+    a.component_mul(b).sum()
 }
 
 /// Estimates `θ` from `observations`, starting at `initial` (> 0) and kept at or above
@@ -205,72 +269,177 @@ pub fn estimate_covariance_components(
             floors[k]
         )));
     }
-    let params = check(observations, n)?;
+    let params = check(observations, n)?.unwrap_or(0);
+    // Six-row residuals (poses, motions) are the common case: their matrices live on the stack.
+    if observations.iter().all(|o| o.residual.len() == 6) {
+        let obs: Vec<Sized<U6>> = observations.iter().map(sized).collect();
+        estimate_sized(&obs, initial, floors, params, options)
+    } else {
+        let obs: Vec<Sized<Dyn>> = observations.iter().map(sized).collect();
+        estimate_sized(&obs, initial, floors, params, options)
+    }
+}
+
+/// The sums of one evaluation at `θ`: the score equations' two sides, the likelihood and the
+/// (maximum-likelihood) Fisher information.
+struct Evaluation {
+    /// `num_k = Σ_i r_iᵀ W_i Q_ik W_i r_i`.
+    num: Vec<f64>,
+    /// `den_k = Σ_i tr(W_i Q_ik) − tr(H⁻¹ Σ_i J_iᵀ W_i Q_ik W_i J_i)`.
+    den: Vec<f64>,
+    /// The (restricted) log-likelihood up to a constant.
+    log_likelihood: f64,
+    /// `I_kl = ½ Σ_i tr(W_i Q_ik W_i Q_il)` (zero unless asked for).
+    fisher: DMatrix<f64>,
+}
+
+fn evaluate<D: Dim>(
+    observations: &[Sized<D>],
+    theta: &[f64],
+    u: usize,
+    with_fisher: bool,
+) -> Result<Evaluation, CovarianceComponentError>
+where
+    DefaultAllocator: Allocator<D, D> + Allocator<D> + Allocator<D, Dyn> + Allocator<Dyn, D>,
+{
+    let n = theta.len();
+    let (w, log_det) = weights(observations, theta)?;
+    let mut num = vec![0.0; n];
+    let mut den = vec![0.0; n];
+    let mut quadratic = 0.0;
+    let mut fisher = DMatrix::zeros(n, n);
+    // Σ_i J_iᵀ W_i J_i and, per component, Σ_i J_iᵀ W_i Q_ik W_i J_i.
+    let mut h = DMatrix::zeros(u, u);
+    let mut g: Vec<DMatrix<f64>> = vec![DMatrix::zeros(u, u); if u > 0 { n } else { 0 }];
+    for (o, wi) in observations.iter().zip(&w) {
+        let wr = wi * &o.residual;
+        quadratic += wr.dot(&o.residual);
+        let wj = o.jacobian.as_ref().map(|j| wi * j);
+        if let (Some(j), Some(wj)) = (&o.jacobian, &wj) {
+            h += j.transpose() * wj;
+        }
+        for (k, q) in &o.components {
+            num[*k] += wr.dot(&(q * &wr));
+            // tr(W Q) without forming the product (both symmetric).
+            den[*k] += trace_of_product(wi, q);
+            if let Some(wj) = &wj {
+                g[*k] += wj.transpose() * q * wj;
+            }
+        }
+        if with_fisher {
+            let wq: Vec<(usize, OMatrix<f64, D, D>)> = o.components.iter().map(|(k, q)| (*k, wi * q)).collect();
+            for (k, wqk) in &wq {
+                for (l, wql) in &wq {
+                    // tr(W Q_k W Q_l) = Σ (W Q_k) ∘ (W Q_l)ᵀ.
+                    fisher[(*k, *l)] += 0.5 * wqk.component_mul(&wql.transpose()).sum();
+                }
+            }
+        }
+    }
+    let mut restricted = 0.0;
+    if u > 0 {
+        if let Some(c) = h.cholesky() {
+            restricted = c.l_dirty().diagonal().iter().map(|l| 2.0 * l.ln()).sum::<f64>();
+            let hinv = c.inverse();
+            for k in 0..n {
+                den[k] -= (&hinv * &g[k]).trace();
+            }
+        }
+    }
+    Ok(Evaluation { num, den, log_likelihood: -0.5 * (log_det + quadratic + restricted), fisher })
+}
+
+/// One multiplicative update `θ_k ← θ_k num_k / den_k` (kept at the floors; a component without
+/// redundancy left stays).
+fn multiplicative_update(e: &Evaluation, theta: &[f64], floors: &[f64]) -> Vec<f64> {
+    (0..theta.len())
+        .map(|k| {
+            if e.den[k] > 1e-12 * (1.0 + e.num[k].abs()) {
+                (theta[k] * e.num[k] / e.den[k]).max(floors[k])
+            } else {
+                theta[k]
+            }
+        })
+        .collect()
+}
+
+/// The squared extrapolation of two updates from `t0` (SQUAREM, Varadhan & Roland 2008,
+/// scheme S3) in `φ = log θ`: `r = φ1 − φ0`, `v = φ2 − 2φ1 + φ0`, `α = −‖r‖ / ‖v‖` where that is below −1,
+/// `φ' = φ0 − 2α r + α² v`, kept at the floors and within `e⁵` of `t0`. `None` when it would
+/// be the second update itself (`α = −1`) or the updates did not move.
+fn squared_extrapolation(t0: &[f64], t1: &[f64], t2: &[f64], floors: &[f64]) -> Option<Vec<f64>> {
+    let n = t0.len();
+    let r: Vec<f64> = (0..n).map(|k| (t1[k] / t0[k]).ln()).collect();
+    let v: Vec<f64> = (0..n).map(|k| (t2[k] / t1[k]).ln() - r[k]).collect();
+    let (rn, vn) = (r.iter().map(|x| x * x).sum::<f64>().sqrt(), v.iter().map(|x| x * x).sum::<f64>().sqrt());
+    if !(rn.is_finite() && vn.is_finite()) || vn == 0.0 {
+        return None;
+    }
+    if rn <= vn {
+        // α = −1: the extrapolation is the second update itself.
+        return None;
+    }
+    let alpha = -rn / vn;
+    let out: Vec<f64> = (0..n)
+        .map(|k| {
+            let step = (-2.0 * alpha * r[k] + alpha * alpha * v[k]).clamp(-5.0, 5.0);
+            (t0[k] * step.exp()).max(floors[k])
+        })
+        .collect();
+    out.iter().all(|t| t.is_finite() && *t > 0.0).then_some(out)
+}
+
+fn estimate_sized<D: Dim>(
+    observations: &[Sized<D>],
+    initial: &[f64],
+    floors: &[f64],
+    u: usize,
+    options: &CovarianceComponentOptions,
+) -> Result<ComponentEstimate, CovarianceComponentError>
+where
+    DefaultAllocator: Allocator<D, D> + Allocator<D> + Allocator<D, Dyn> + Allocator<Dyn, D>,
+{
+    let n = initial.len();
     let mut theta: Vec<f64> = initial.iter().zip(floors).map(|(t, f)| t.max(*f)).collect();
     let mut iterations = 0;
     let mut converged = false;
-    let mut den = vec![0.0; n];
-    for _ in 0..options.max_iterations {
-        iterations += 1;
-        let w = weights(observations, &theta)?;
-        let mut num = vec![0.0; n];
-        den = vec![0.0; n];
-        // Σ_i J_iᵀ W_i J_i and, per component, Σ_i J_iᵀ W_i Q_ik W_i J_i.
-        let u = params.unwrap_or(0);
-        let mut h = DMatrix::zeros(u, u);
-        let mut g: Vec<DMatrix<f64>> = vec![DMatrix::zeros(u, u); n];
-        for (o, wi) in observations.iter().zip(&w) {
-            let wr = wi * &o.residual;
-            if let Some(j) = &o.jacobian {
-                h += j.transpose() * wi * j;
+    let mut e = evaluate(observations, &theta, u, false)?;
+    // Cycles of two multiplicative updates and their squared extrapolation, which is kept where
+    // it gives the higher likelihood (SQUAREM); `iterations` counts the updates and
+    // extrapolations evaluated.
+    let settled = |from: &[f64], to: &[f64], gain: f64| {
+        let change = (0..n).map(|k| (to[k] / from[k] - 1.0).abs()).filter(|c| c.is_finite()).fold(0.0f64, f64::max);
+        change < options.tolerance || gain.abs() < options.likelihood_tolerance
+    };
+    'cycles: while iterations < options.max_iterations {
+        let mut path = vec![theta.clone()];
+        for _ in 0..2 {
+            let t = multiplicative_update(&e, &theta, floors);
+            let et = evaluate(observations, &t, u, false)?;
+            iterations += 1;
+            let done = settled(&theta, &t, et.log_likelihood - e.log_likelihood);
+            (theta, e) = (t, et);
+            if done {
+                converged = true;
+                break 'cycles;
             }
-            let wj = o.jacobian.as_ref().map(|j| wi * j);
-            for (k, q) in &o.components {
-                num[*k] += wr.dot(&(q * &wr));
-                // tr(W Q) without forming the product (both symmetric).
-                den[*k] += wi.component_mul(q).sum();
-                if let Some(wj) = &wj {
-                    g[*k] += wj.transpose() * q * wj;
+            path.push(theta.clone());
+        }
+        if let Some(t3) = squared_extrapolation(&path[0], &path[1], &path[2], floors) {
+            iterations += 1;
+            if let Ok(e3) = evaluate(observations, &t3, u, false) {
+                if e3.log_likelihood.is_finite() && e3.log_likelihood > e.log_likelihood {
+                    (theta, e) = (t3, e3);
                 }
             }
         }
-        if u > 0 {
-            if let Some(hinv) = h.clone().cholesky().map(|c| c.inverse()) {
-                for k in 0..n {
-                    den[k] -= (&hinv * &g[k]).trace();
-                }
-            }
-        }
-        // The redundancy of each component at the current weights (`den_k θ_k`: the expected
-        // χ² share, in rows).
-        let redundancy_now: Vec<f64> = (0..n).map(|k| den[k] * theta[k]).collect();
-        let mut largest_change = 0.0f64;
-        for k in 0..n {
-            if den[k] <= 1e-12 * (1.0 + num[k].abs()) {
-                // The component has no redundancy left: keep it.
-                continue;
-            }
-            let new = (theta[k] * num[k] / den[k]).max(floors[k]);
-            largest_change = largest_change.max((new / theta[k] - 1.0).abs());
-            theta[k] = new;
-        }
-        den = redundancy_now;
-        if largest_change < options.tolerance {
-            converged = true;
-            break;
-        }
     }
-    // Fisher information of θ at the solution.
-    let w = weights(observations, &theta)?;
-    let mut fisher = DMatrix::zeros(n, n);
-    for (o, wi) in observations.iter().zip(&w) {
-        let wq: Vec<(usize, DMatrix<f64>)> = o.components.iter().map(|(k, q)| (*k, wi * q)).collect();
-        for (k, a) in &wq {
-            for (l, b) in &wq {
-                fisher[(*k, *l)] += 0.5 * (a * b).trace();
-            }
-        }
-    }
+    let e = evaluate(observations, &theta, u, true)?;
+    let log_likelihood = e.log_likelihood;
+    // The redundancy of each component at the estimate (`den_k θ_k`: the expected χ² share, in
+    // rows).
+    let den: Vec<f64> = (0..n).map(|k| e.den[k] * theta[k]).collect();
+    let fisher = e.fisher;
     let at_floor: Vec<bool> = (0..n).map(|k| theta[k] <= floors[k] * (1.0 + 1e-9)).collect();
     // The information of the components not at their floor, its pseudo-inverse and range.
     let free: Vec<usize> = (0..n).filter(|&k| !at_floor[k]).collect();
@@ -302,6 +471,7 @@ pub fn estimate_covariance_components(
         redundancy: den,
         inverse_information,
         range_projector,
+        log_likelihood,
         iterations,
         converged,
     };

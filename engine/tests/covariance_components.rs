@@ -160,3 +160,101 @@ fn bad_input_is_refused_with_the_observation_named() {
     zero.components = vec![(0, DMatrix::zeros(2, 2))];
     assert!(estimate_covariance_components(&[zero], &[1.0], &[0.0], &options).is_err());
 }
+
+/// Six-row residuals take the fixed-size path; the same observations with an inert seventh row
+/// (known variance 1, residual 0, no component on it) take the general one. Both give the same
+/// components, errors and redundancies, and the likelihoods differ by the seventh rows' constant.
+#[test]
+fn six_row_observations_give_the_same_estimate_as_the_general_path() {
+    let mut rng = StdRng::seed_from_u64(11);
+    let (jitter, walk) = (0.01f64, 0.004f64);
+    let shape = |m: usize, scale: f64, t: f64| {
+        DMatrix::from_fn(m, m, |r, c| {
+            if r >= 6 || c >= 6 {
+                0.0
+            } else if r == c {
+                scale * (1.0 + t)
+            } else {
+                0.0
+            }
+        })
+    };
+    let mut six = Vec::new();
+    let mut seven = Vec::new();
+    for i in 0..400 {
+        let t = [0.3, 1.0, 3.0][i % 3];
+        let var = 2.0 * jitter + walk * t;
+        let residual = DVector::from_fn(6, |_, _| var.sqrt() * gauss(&mut rng));
+        let jac = DMatrix::from_fn(6, 2, |r, c| ((r + 2 * c) % 5) as f64 * 0.1 + if r == c { 1.0 } else { 0.0 });
+        six.push(ComponentObservation {
+            residual: residual.clone(),
+            known: None,
+            components: vec![(0, shape(6, 2.0, 0.0)), (1, DMatrix::identity(6, 6) * t)],
+            jacobian: Some(jac.clone()),
+        });
+        let mut known = DMatrix::zeros(7, 7);
+        known[(6, 6)] = 1.0;
+        let mut walk_shape = DMatrix::identity(7, 7) * t;
+        walk_shape[(6, 6)] = 0.0;
+        seven.push(ComponentObservation {
+            residual: residual.clone().insert_row(6, 0.0),
+            known: Some(known),
+            components: vec![(0, shape(7, 2.0, 0.0)), (1, walk_shape)],
+            jacobian: Some(jac.insert_row(6, 0.0)),
+        });
+    }
+    let options = CovarianceComponentOptions::default();
+    let a = estimate_covariance_components(&six, &[0.1, 0.1], &[1e-12, 1e-12], &options).unwrap();
+    let b = estimate_covariance_components(&seven, &[0.1, 0.1], &[1e-12, 1e-12], &options).unwrap();
+    assert!(a.converged && b.converged, "{a:?} {b:?}");
+    assert_eq!(a.iterations, b.iterations);
+    for k in 0..2 {
+        assert!((a.variances[k] / b.variances[k] - 1.0).abs() < 1e-9, "{a:?} {b:?}");
+        assert!((a.standard_errors[k] / b.standard_errors[k] - 1.0).abs() < 1e-9);
+        assert!((a.redundancy[k] - b.redundancy[k]).abs() < 1e-6);
+    }
+    // The seventh rows add log det 1 = 0 and 0ᵀ 1 0 = 0 to the likelihood.
+    assert!((a.log_likelihood - b.log_likelihood).abs() < 1e-6 * a.log_likelihood.abs(), "{a:?} {b:?}");
+    // And the estimate is the truth within its standard errors.
+    assert!((a.variances[0] - jitter).abs() < 4.0 * a.standard_errors[0], "{a:?}");
+    assert!((a.variances[1] - walk).abs() < 4.0 * a.standard_errors[1], "{a:?}");
+}
+
+/// Two nearly proportional components (their split hardly determined, on a flat ridge of the
+/// likelihood): the estimate meets the score equations `num_k = den_k` (computed here in closed
+/// form for diagonal covariances) in a few dozen updates, where the multiplicative fixed point
+/// alone creeps along the ridge.
+#[test]
+fn a_weakly_determined_split_meets_the_score_equations_in_few_updates() {
+    let mut rng = StdRng::seed_from_u64(5);
+    let q1 = [3.0, 3.0, 3.03];
+    let obs: Vec<ComponentObservation> = (0..1000)
+        .map(|_| ComponentObservation {
+            residual: DVector::from_fn(3, |_, _| 0.2 * gauss(&mut rng)),
+            known: None,
+            components: vec![
+                (0, DMatrix::identity(3, 3)),
+                (1, DMatrix::from_diagonal(&DVector::from_vec(q1.to_vec()))),
+            ],
+            jacobian: None,
+        })
+        .collect();
+    let e = estimate_covariance_components(&obs, &[0.5, 0.001], &[0.0, 0.0], &CovarianceComponentOptions::default())
+        .unwrap();
+    assert!(e.converged && e.iterations < 60, "{e:?}");
+    let (mut num, mut den) = ([0.0; 2], [0.0; 2]);
+    for o in &obs {
+        for (d, q) in q1.iter().enumerate() {
+            let shape = [1.0, *q];
+            let var = e.variances[0] + e.variances[1] * q;
+            for k in 0..2 {
+                num[k] += o.residual[d] * o.residual[d] * shape[k] / (var * var);
+                den[k] += shape[k] / var;
+            }
+        }
+    }
+    for k in 0..2 {
+        assert!((num[k] / den[k] - 1.0).abs() < 1e-3, "{k}: {num:?} {den:?} {e:?}");
+    }
+    assert!((e.variances[0] + 3.0 * e.variances[1] - 0.04).abs() < 0.004, "{e:?}");
+}

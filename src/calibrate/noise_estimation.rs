@@ -44,11 +44,18 @@ pub const PAIR_INTERVALS_S: [f64; 4] = [0.3, 1.0, 3.0, 8.0];
 pub const OUTLIER_CHI2: f64 = 22.458;
 /// A component's variance is kept at or above this share of its starting value.
 pub const FLOOR_SHARE: f64 = 1e-10;
-/// The fixed point's settings: the split of components the data do not tell apart creeps along
-/// its ridge and would not meet the tolerance, so the updates are capped (the cap hardly moves
-/// the sums the covariance uses).
-const ESTIMATOR_OPTIONS: CovarianceComponentOptions =
-    CovarianceComponentOptions { max_iterations: 200, tolerance: 1e-6 };
+/// The estimate of the six LiDAR + camera sums (the split held at its current ratio). Components
+/// the data put near zero approach it slowly, by a nearly constant factor per update, gaining
+/// little: it stops once an update gains less than 1e-3 nats (on a 3-minute walk after ~60
+/// updates, 0.07 nats below where 200 end; one standard error of a component is ½ nat).
+const SUM_OPTIONS: CovarianceComponentOptions =
+    CovarianceComponentOptions { max_iterations: 200, tolerance: 1e-6, likelihood_tolerance: 1e-3 };
+/// The estimate of all twelve from there: the split of components the data do not tell apart
+/// creeps along a flat ridge of the likelihood (a few tenths of a nat over hundreds of
+/// updates, the sums unchanged), so it stops once an update gains less than 1e-3 nats, after
+/// at most 40 updates.
+const SPLIT_OPTIONS: CovarianceComponentOptions =
+    CovarianceComponentOptions { max_iterations: 40, tolerance: 1e-6, likelihood_tolerance: 1e-3 };
 
 /// One motion pair of the estimate: camera stamps (camera clock) and VO segment.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -228,7 +235,31 @@ pub fn estimate_trajectory_noise(
         if obs.len() < 10 {
             return Err(NoiseEstimationError::TooFewPairs(obs.len()));
         }
-        let e = estimate_covariance_components(&obs, &theta, &floors, &ESTIMATOR_OPTIONS)?;
+        // The sums first, with each component's LiDAR share `ρ_k` held (shape
+        // `ρ_k Q_L,k + (1 − ρ_k) Q_C,k`), then all twelve from there.
+        let share: Vec<f64> = (0..6).map(|k| theta[k] / (theta[k] + theta[6 + k])).collect();
+        let summed: Vec<ComponentObservation> = obs
+            .iter()
+            .map(|o| {
+                let mut shapes: Vec<(usize, DMatrix<f64>)> = (0..6).map(|k| (k, DMatrix::zeros(6, 6))).collect();
+                for (k, q) in &o.components {
+                    let (j, w) = if *k < 6 { (*k, share[*k]) } else { (*k - 6, 1.0 - share[*k - 6]) };
+                    shapes[j].1 += q * w;
+                }
+                ComponentObservation { components: shapes, ..o.clone() }
+            })
+            .collect();
+        let sums0: Vec<f64> = (0..6).map(|k| theta[k] + theta[6 + k]).collect();
+        let sum_floors: Vec<f64> = (0..6).map(|k| floors[k] + floors[6 + k]).collect();
+        let sums = estimate_covariance_components(&summed, &sums0, &sum_floors, &SUM_OPTIONS)?;
+        let split: Vec<f64> = (0..12)
+            .map(|k| {
+                let j = k % 6;
+                let s = sums.variances[j] * if k < 6 { share[j] } else { 1.0 - share[j] };
+                s.max(floors[k])
+            })
+            .collect();
+        let e = estimate_covariance_components(&obs, &split, &floors, &SPLIT_OPTIONS)?;
         theta = e.variances.clone();
         // χ² of every pair under the fitted noise.
         let next: Vec<bool> = terms.iter().map(|t| chi2_at(t, &theta).is_some_and(|c| c < OUTLIER_CHI2)).collect();

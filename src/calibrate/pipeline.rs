@@ -410,15 +410,22 @@ fn check_overlap(lidar: &Trajectory, camera: &Trajectory, lo: f64, hi: f64, min_
     Ok(())
 }
 
-/// Motion pairs of every length of [`PAIR_INTERVALS_S`] (one chain each) for the noise
-/// estimate, with the segments numbered as `numbering` numbers them; pairs of segments without
+/// At most this many motion pairs of each length go into the noise estimate: 500 pairs give
+/// 3000 residual rows, so each variance is known to a few per cent (`√(2 / 3000)` ≈ 2.6 % for
+/// one component), and the estimate's time grows with the pairs.
+const MAX_NOISE_PAIRS_PER_LENGTH: usize = 500;
+
+/// Motion pairs of every length of [`PAIR_INTERVALS_S`] (one chain each, evenly thinned to
+/// [`MAX_NOISE_PAIRS_PER_LENGTH`]) for the noise estimate, with the segments numbered as `numbering` numbers them; pairs of segments without
 /// hand-eye pairs are left out (their scale is not known yet).
 fn noise_pairs(assoc: &Associated, association: &AssociationSettings, numbering: &SegmentNumbering) -> Vec<NoisePair> {
     let mut out = Vec::new();
     for interval in PAIR_INTERVALS_S {
         let chain = AssociationSettings { pair_interval_s: interval, pairs_per_interval: 1, ..association.clone() };
         let (pairs, index) = motion_pairs(assoc, &chain);
-        for (p, (i, j)) in pairs.iter().zip(&index) {
+        // Every `stride`-th pair of a long chain: more would cost time and not help the estimate.
+        let stride = pairs.len().div_ceil(MAX_NOISE_PAIRS_PER_LENGTH).max(1);
+        for (p, (i, j)) in pairs.iter().zip(&index).step_by(stride) {
             let segment = numbering.renumbered.get(p.segment).copied().unwrap_or(usize::MAX);
             if segment < numbering.paired {
                 out.push(NoisePair { tau_a: assoc.target_stamps[*i], tau_b: assoc.target_stamps[*j], segment });
