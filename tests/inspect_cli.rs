@@ -32,6 +32,18 @@ fn mcap_topics_counts_and_rates() {
 }
 
 #[test]
+fn ros1_bag_topics_and_counts() {
+    let f = data("trajectories/evo/ROS_example.bag");
+    let (code, out, err) = inspect(&[f.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("Storage id:        ros1"), "{out}");
+    // shared/data/README.md: groundtruth x12765, ORB-SLAM x8362, S-PTAM x5439.
+    for (topic, count) in [("groundtruth", 12765), ("ORB-SLAM", 8362), ("S-PTAM", 5439)] {
+        assert!(out.contains(&format!("Topic: {topic} | Type: geometry_msgs/PoseStamped | Count: {count} |")), "{out}");
+    }
+}
+
+#[test]
 fn sqlite_bag_point_cloud_and_trajectory() {
     let (code, out, err) = inspect(&[data("trajectories/evo/tf_example").to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
@@ -61,9 +73,11 @@ fn unreadable_input_exits_2_naming_the_file() {
     let (code, _, err) = inspect(&[bad.to_str().unwrap()]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("bad.mcap"), "{err}");
-    let (code, _, err) = inspect(&[data("trajectories/evo/tf_example.bag").to_str().unwrap()]);
-    assert_eq!(code, 2);
-    assert!(err.contains("ROS 1"), "{err}");
+    let bad_bag = dir.path().join("bad.bag");
+    std::fs::write(&bad_bag, b"#ROSBAG V2.0\n\x05\x00").unwrap();
+    let (code, _, err) = inspect(&[bad_bag.to_str().unwrap()]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("bad.bag: byte 13"), "{err}");
     let (code, _, err) = inspect(&[dir.path().join("missing.tum").to_str().unwrap()]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("missing.tum"), "{err}");

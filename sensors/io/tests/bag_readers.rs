@@ -139,12 +139,6 @@ fn inspect_sqlite_tf_example() {
     }
 }
 
-#[test]
-fn ros1_bag_is_refused_clearly() {
-    let e = Bag::open(data_dir().join("trajectories/evo/tf_example.bag")).err().unwrap().to_string();
-    assert!(e.contains("ROS 1 .bag is not supported; convert with `rosbags-convert`"), "{e}");
-}
-
 // ---------------------------------------------------------------------------------------------
 // Real files: typed reads
 // ---------------------------------------------------------------------------------------------

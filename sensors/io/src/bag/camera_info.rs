@@ -15,6 +15,9 @@
 //! `rational_polynomial`: 8 values, `equidistant`: `k1..k4`), `r` the row-major rectification
 //! rotation (stereo), `p` the row-major 3x4 projection of the rectified image. Frame: the optical
 //! frame `header.frame_id` (z forward, x right, y down).
+//!
+//! ROS 1's `sensor_msgs/CameraInfo` has the same layout with the matrices named `D K R P`;
+//! errors of a ROS 1 message name them so.
 
 use super::cdr::{nested, CdrMessage, CdrReader, DecodeResult};
 use super::cdr_write::CdrWriter;
@@ -77,10 +80,11 @@ impl CdrMessage for CameraInfo {
         let height = r.u32("height")?;
         let width = r.u32("width")?;
         let distortion_model = r.string("distortion_model")?;
-        let d = r.f64_seq("d")?;
-        let k = r.f64_array::<9>("k")?;
-        let rr = r.f64_array::<9>("r")?;
-        let p = r.f64_array::<12>("p")?;
+        let [dn, kn, rn, pn] = if r.is_ros1() { ["D", "K", "R", "P"] } else { ["d", "k", "r", "p"] };
+        let d = r.f64_seq(dn)?;
+        let k = r.f64_array::<9>(kn)?;
+        let rr = r.f64_array::<9>(rn)?;
+        let p = r.f64_array::<12>(pn)?;
         let binning_x = r.u32("binning_x")?;
         let binning_y = r.u32("binning_y")?;
         let roi = nested(r, "roi", |r| {

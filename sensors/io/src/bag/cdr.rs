@@ -1,4 +1,6 @@
-//! Decoding of ROS 2 CDR (OMG XCDR1 "plain CDR") message payloads.
+//! Decoding of ROS 2 CDR (OMG XCDR1 "plain CDR") message payloads, and of ROS 1 payloads
+//! through the same reader in its ROS 1 mode ([`CdrReader::ros1`], layout in
+//! [`super::ros1_decode`]).
 //!
 //! # Layout
 //!
@@ -70,6 +72,8 @@ pub struct CdrReader<'a> {
     body: &'a [u8],
     pos: usize,
     big_endian: bool,
+    /// ROS 1 serialization: no encapsulation header, no alignment, strings without NUL.
+    ros1: bool,
     prefix: String,
 }
 
@@ -103,7 +107,21 @@ impl<'a> CdrReader<'a> {
                 ))
             }
         };
-        Ok(Self { body, pos: 0, big_endian, prefix: String::new() })
+        Ok(Self { body, pos: 0, big_endian, ros1: false, prefix: String::new() })
+    }
+
+    /// A reader of a ROS 1 serialized message (see [`super::ros1_decode`]): little-endian, no
+    /// header, no alignment, strings as `uint32` length and bytes without NUL. The message
+    /// types read the same fields in the same order; [`Self::is_ros1`] tells them where ROS 1
+    /// differs (the `seq` of a Header, the unsigned `sec` of a stamp, upper-case field names of
+    /// CameraInfo).
+    pub fn ros1(bytes: &'a [u8]) -> Self {
+        Self { body: bytes, pos: 0, big_endian: false, ros1: true, prefix: String::new() }
+    }
+
+    /// Whether this reads a ROS 1 serialized message.
+    pub fn is_ros1(&self) -> bool {
+        self.ros1
     }
 
     /// Whether the body is big-endian.
@@ -152,6 +170,9 @@ impl<'a> CdrReader<'a> {
     }
 
     fn align(&mut self, n: usize, leaf: &str) -> DecodeResult<()> {
+        if self.ros1 {
+            return Ok(());
+        }
         let rem = self.pos % n;
         if rem != 0 {
             let pad = n - rem;
@@ -280,9 +301,20 @@ impl<'a> CdrReader<'a> {
         }
     }
 
-    /// Reads a `string` (length with NUL, UTF-8 bytes, NUL).
+    /// Reads a `string` (CDR: length with NUL, UTF-8 bytes, NUL; ROS 1: length, UTF-8 bytes).
     pub fn string(&mut self, leaf: &str) -> DecodeResult<String> {
         let n = self.u32(leaf)? as usize;
+        if self.ros1 {
+            let left = self.remaining();
+            if n > left {
+                return Err(self.error(leaf, format!("string of {n} bytes, {left} left")));
+            }
+            let bytes = self.take(n, leaf)?;
+            return match std::str::from_utf8(bytes) {
+                Ok(s) => Ok(s.to_string()),
+                Err(e) => Err(self.error(leaf, format!("expected UTF-8, invalid byte at {}", e.valid_up_to()))),
+            };
+        }
         if n == 0 {
             return Err(self.error(leaf, "expected a string length of at least 1 (the NUL terminator), got 0"));
         }
@@ -339,6 +371,12 @@ pub trait CdrMessage: Sized {
         Self::read(&mut r)
     }
 
+    /// Decodes a whole ROS 1 serialized message (see [`super::ros1_decode`]).
+    fn from_ros1(bytes: &[u8]) -> DecodeResult<Self> {
+        let mut r = CdrReader::ros1(bytes);
+        Self::read(&mut r)
+    }
+
     /// Encodes the message with its encapsulation header, little-endian unless `big_endian`.
     fn to_cdr(&self, big_endian: bool) -> Vec<u8> {
         let mut w = super::cdr_write::CdrWriter::new(big_endian);
@@ -379,12 +417,14 @@ pub fn nested_seq<T>(
     Ok(out)
 }
 
-/// Normalizes a ROS 2 type name to `pkg/Type`: both `sensor_msgs/msg/Imu` and `sensor_msgs/Imu`
-/// become `sensor_msgs/Imu`.
+/// Normalizes a type name to `pkg/Type`: both `sensor_msgs/msg/Imu` and `sensor_msgs/Imu`
+/// become `sensor_msgs/Imu`. ROS 1's `tf/tfMessage`, the same layout as `tf2_msgs/TFMessage`,
+/// becomes `tf2_msgs/TFMessage`.
 pub fn normalize_type_name(name: &str) -> String {
     let name = name.trim();
     let parts: Vec<&str> = name.split('/').collect();
     match parts.as_slice() {
+        ["tf", "tfMessage"] | ["tf", "msg", "tfMessage"] => "tf2_msgs/TFMessage".to_string(),
         [pkg, "msg", ty] => format!("{pkg}/{ty}"),
         _ => name.to_string(),
     }

@@ -8,6 +8,10 @@
 //! Header { Time stamp; string frame_id }
 //! ```
 //!
+//! ROS 1 (see [`super::ros1_decode`]) serializes `time` as `uint32 sec; uint32 nsec` and puts a
+//! `uint32 seq` before the stamp of a Header; both are read into the same types (`seq` is
+//! dropped, `sec` must fit the `int32` of ROS 2).
+//!
 //! A stamp is `sec + nanosec·1e-9` seconds (usually since the Unix epoch, or since the start of a
 //! simulation when `use_sim_time` was on); `nanosec` must be below 1e9.
 
@@ -49,12 +53,20 @@ impl Time {
         Self { sec, nanosec }
     }
 
-    /// Reads a `Time` from `r`, checking `nanosec < 1e9`.
+    /// Reads a `Time` from `r`, checking `nanosec < 1e9` (ROS 1: an unsigned `sec` below 2^31,
+    /// the field called `nsec`).
     pub fn read(r: &mut CdrReader<'_>) -> DecodeResult<Self> {
-        let sec = r.i32("sec")?;
-        let nanosec = r.u32("nanosec")?;
+        let (sec, ns_name) = if r.is_ros1() {
+            let sec = r.u32("sec")?;
+            let sec = i32::try_from(sec)
+                .map_err(|_| r.error("sec", format!("{sec} s is beyond the int32 seconds of a ROS 2 stamp")))?;
+            (sec, "nsec")
+        } else {
+            (r.i32("sec")?, "nanosec")
+        };
+        let nanosec = r.u32(ns_name)?;
         if nanosec >= 1_000_000_000 {
-            return Err(r.error("nanosec", format!("expected < 1000000000, got {nanosec}")));
+            return Err(r.error(ns_name, format!("expected < 1000000000, got {nanosec}")));
         }
         Ok(Self { sec, nanosec })
     }
@@ -91,6 +103,9 @@ impl CdrMessage for Header {
     const TYPE_NAME: &'static str = "std_msgs/msg/Header";
 
     fn read(r: &mut CdrReader<'_>) -> DecodeResult<Self> {
+        if r.is_ros1() {
+            r.u32("seq")?;
+        }
         let stamp = nested(r, "stamp", Time::read)?;
         let frame_id = r.string("frame_id")?;
         Ok(Self { stamp, frame_id })

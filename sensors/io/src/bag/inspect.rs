@@ -3,8 +3,9 @@
 //!
 //! For an MCAP file with a summary section everything comes from the summary (Statistics and
 //! ChunkIndex records): no chunk is decompressed, no message decoded. Without a summary the
-//! file is scanned once when it is opened. For sqlite3 bags the counts come from SQL
-//! aggregates. Times are log (receive) times; the rate of a topic is its message count over
+//! file is scanned once when it is opened. For ROS 1 bags they come from the index (connection
+//! and chunk info records), or a scan when the bag has none. For sqlite3 bags the counts come
+//! from SQL aggregates. Times are log (receive) times; the rate of a topic is its message count over
 //! the bag's duration.
 
 use super::{Bag, Storage, StorageKind};
@@ -33,7 +34,7 @@ pub struct TopicSummary {
 pub struct BagInfo {
     /// The storage file.
     pub path: String,
-    /// `mcap` or `sqlite3`.
+    /// `mcap`, `sqlite3` or `ros1`.
     pub storage: StorageKind,
     /// Size of the storage file in bytes.
     pub size_bytes: u64,
@@ -55,15 +56,16 @@ pub struct BagInfo {
     pub duration_s: f64,
     /// The topics.
     pub topics: Vec<TopicSummary>,
-    /// Number of MCAP chunks (`None` for sqlite3).
+    /// Number of MCAP or ROS 1 chunks (`None` for sqlite3).
     pub chunk_count: Option<u64>,
-    /// MCAP chunks per compression (`none` for uncompressed chunks).
+    /// Chunks per compression (`none` for uncompressed chunks).
     pub compression: BTreeMap<String, u64>,
     /// MCAP header profile (`ros2`).
     pub profile: Option<String>,
     /// MCAP header library (writer).
     pub library: Option<String>,
-    /// Whether the counts came from the MCAP summary without decoding messages.
+    /// Whether the counts came from the MCAP summary or the ROS 1 index without decoding
+    /// messages.
     pub from_summary: bool,
     /// Notes on how the bag was read.
     pub notes: Vec<String>,
@@ -136,6 +138,9 @@ impl Bag {
                 (b.size(), Some(b.chunks.count), comp, b.profile.clone(), b.library.clone(), b.from_summary)
             }
             Storage::Sqlite(b) => (b.size, None, BTreeMap::new(), None, None, false),
+            Storage::Ros1(b) => {
+                (b.size(), Some(b.chunk_stats.count), b.chunk_stats.compression.clone(), None, None, b.from_index)
+            }
         };
         BagInfo {
             path: self.path().display().to_string(),
@@ -176,12 +181,11 @@ impl fmt::Display for BagInfo {
                 storage.push_str(&format!(" ({})", comp.join(", ")));
             }
         }
-        if self.storage == StorageKind::Mcap {
-            storage.push_str(if self.from_summary {
-                ", counts from the summary"
-            } else {
-                ", counts from a linear scan"
-            });
+        match (self.storage, self.from_summary) {
+            (StorageKind::Mcap, true) => storage.push_str(", counts from the summary"),
+            (StorageKind::Ros1, true) => storage.push_str(", counts from the index"),
+            (StorageKind::Mcap | StorageKind::Ros1, false) => storage.push_str(", counts from a linear scan"),
+            (StorageKind::Sqlite3, _) => {}
         }
         writeln!(f, "Storage id:        {storage}")?;
         writeln!(f, "Duration:          {:.9} s", self.duration_s)?;

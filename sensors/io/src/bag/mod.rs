@@ -1,12 +1,13 @@
-//! ROS 2 recordings: MCAP files and sqlite3 (`.db3`, with the `db3` cargo feature) bags with
-//! CDR-serialized messages.
+//! ROS recordings: MCAP files and sqlite3 (`.db3`, with the `db3` cargo feature) bags with
+//! CDR-serialized messages (ROS 2), and ROS 1 `.bag` files (format 2.0, see [`ros1_read`]).
 //!
 //! # Opening
 //!
-//! [`Bag::open`] takes an `.mcap` file, a `.db3` file or a rosbag2 directory (its
-//! `metadata.yaml` names the storage file; without one, the single `.mcap` / `.db3` in it is
-//! used). [`Bag::from_bytes`] opens MCAP bytes held in memory (tests, fuzzing). ROS 1 `.bag`
-//! files are recognised and refused with a hint to convert them.
+//! [`Bag::open`] takes an `.mcap` file, a `.db3` file, a ROS 1 `.bag` file or a rosbag2
+//! directory (its `metadata.yaml` names the storage file; without one, the single `.mcap` /
+//! `.db3` in it is used); the kind is told by the file's first bytes. [`Bag::from_bytes`] opens
+//! MCAP or ROS 1 bag bytes held in memory (tests, fuzzing). Every read below works the same on
+//! all of them: ROS 1 messages ([`ros1_decode`]) decode to the same types as CDR ones.
 //!
 //! # Reading
 //!
@@ -16,15 +17,15 @@
 //!   `/tf` and `/tf_static`), [`Bag::read_imu`], [`Bag::read_point_clouds`] (streaming),
 //!   [`Bag::read_camera_info`], [`Bag::read_images`] (raw and compressed, streaming);
 //! * [`inspect()`] / [`Bag::info`]: a `ros2 bag info`-like [`BagInfo`], from the MCAP summary
-//!   when there is one (nothing decoded).
+//!   or the ROS 1 bag's index when there is one (nothing decoded).
 //!
 //! Every read takes an optional [`TimeRange`] `[start, end]` in seconds, on one of two clocks
 //! ([`Clock`]): **header stamps** ([`TimeRange::new`], what the typed reads return; filtered
 //! after decoding, so all chunks of the topic are read) or **log times** ([`TimeRange::log`],
-//! the receive times stored by the recorder; whole MCAP chunks outside it are skipped). The two
+//! the receive times stored by the recorder; whole MCAP or ROS 1 chunks outside it are skipped). The two
 //! differ by the transport latency, or entirely for bags recorded in simulation (sim-time
 //! stamps, wall-clock log times). [`Bag::messages`] only takes log ranges. Messages are
-//! returned in log-time order (merged across MCAP chunks that overlap in time).
+//! returned in log-time order (merged across chunks that overlap in time).
 //!
 //! # Errors
 //!
@@ -53,6 +54,9 @@ pub mod mcap_write;
 pub mod point_cloud2;
 pub mod pose;
 pub mod reads;
+pub mod ros1_decode;
+pub mod ros1_read;
+mod ros1_records;
 #[cfg(feature = "db3")]
 pub mod sqlite;
 #[cfg(not(feature = "db3"))]
@@ -63,7 +67,7 @@ pub mod tf_tree;
 
 pub use camera_info::{CameraInfo, RegionOfInterest};
 pub use cdr::{CdrMessage, DecodeError};
-pub use decode::{decode, RosMessage};
+pub use decode::{decode, decode_as, RosMessage, Serialization};
 pub use header::{Header, Time};
 pub use image::{CompressedImage, Image, ImageMessage};
 pub use inspect::{inspect, BagInfo, TopicSummary};
@@ -74,6 +78,7 @@ pub use tf_tree::{DisconnectedFrames, TfBuffer, TfError};
 
 use crate::error::{Location, ReadError};
 use mcap_read::{Bytes, McapBag};
+use ros1_read::Ros1Bag;
 use sqlite::SqliteBag;
 use std::collections::{BTreeSet, VecDeque};
 use std::path::{Path, PathBuf};
@@ -85,7 +90,7 @@ pub struct TopicInfo {
     pub name: String,
     /// Message type as stored (`nav_msgs/msg/Odometry`).
     pub type_name: String,
-    /// Serialization format / MCAP message encoding (`cdr`).
+    /// Serialization format / MCAP message encoding (`cdr`; `ros1` for ROS 1 bags).
     pub serialization_format: String,
     /// Number of messages, when known.
     pub message_count: Option<u64>,
@@ -99,6 +104,8 @@ pub enum StorageKind {
     Mcap,
     /// A rosbag2 sqlite3 database.
     Sqlite3,
+    /// A ROS 1 bag (format 2.0).
+    Ros1,
 }
 
 impl std::fmt::Display for StorageKind {
@@ -106,6 +113,7 @@ impl std::fmt::Display for StorageKind {
         f.write_str(match self {
             StorageKind::Mcap => "mcap",
             StorageKind::Sqlite3 => "sqlite3",
+            StorageKind::Ros1 => "ros1",
         })
     }
 }
@@ -117,8 +125,8 @@ pub enum Clock {
     /// The `header.stamp` of the messages: what the typed reads return as stamps. Filtering on it
     /// needs the messages decoded, so every chunk holding the topic is read.
     Header,
-    /// The log (receive) time of the bag (MCAP `log_time`, sqlite `timestamp`): lets whole MCAP
-    /// chunks outside the range be skipped. It can differ from header stamps by the transport
+    /// The log (receive) time of the bag (MCAP `log_time`, sqlite `timestamp`, ROS 1 record
+    /// `time`): lets whole MCAP or ROS 1 chunks outside the range be skipped. It can differ from header stamps by the transport
     /// latency, or completely (bags recorded with simulated time stamp messages with sim time
     /// but log them with wall-clock time).
     Log,
@@ -200,9 +208,9 @@ pub(crate) struct RawMessage {
     pub topic: usize,
     /// Log (receive) time, ns.
     pub log_time: u64,
-    /// Publish time, ns (the log time for sqlite3 bags).
+    /// Publish time, ns (the log time for sqlite3 and ROS 1 bags).
     pub publish_time: u64,
-    /// Serialized message (CDR with encapsulation header).
+    /// Serialized message (CDR with encapsulation header, or ROS 1 serialized).
     pub data: Vec<u8>,
 }
 
@@ -215,9 +223,10 @@ pub struct BagMessage<'a> {
     pub index: usize,
     /// Log (receive) time in ns since the epoch.
     pub log_time_ns: u64,
-    /// Publish time in ns (equal to the log time for sqlite3 bags).
+    /// Publish time in ns (equal to the log time for sqlite3 and ROS 1 bags).
     pub publish_time_ns: u64,
-    /// The serialized message (CDR, with the 4-byte encapsulation header).
+    /// The serialized message (CDR, with the 4-byte encapsulation header; ROS 1 serialized for
+    /// topics whose `serialization_format` is `ros1`).
     pub data: Vec<u8>,
 }
 
@@ -231,9 +240,10 @@ impl BagMessage<'_> {
 enum Storage {
     Mcap(Box<McapBag>),
     Sqlite(Box<SqliteBag>),
+    Ros1(Box<Ros1Bag>),
 }
 
-/// An opened ROS 2 recording (MCAP or sqlite3).
+/// An opened recording (MCAP, sqlite3 or ROS 1 bag).
 pub struct Bag {
     path: PathBuf,
     storage: Storage,
@@ -245,13 +255,6 @@ pub struct Bag {
 const ROSBAG1_MAGIC: &[u8] = b"#ROSBAG V";
 /// The magic of a SQLite 3 database.
 const SQLITE_MAGIC: &[u8] = b"SQLite format 3\0";
-
-fn ros1_error(path: &Path) -> ReadError {
-    ReadError::in_file(
-        path,
-        "ROS 1 .bag is not supported; convert with `rosbags-convert` (pip install rosbags) to a ROS 2 bag",
-    )
-}
 
 /// Reads the storage file named by a rosbag2 directory's `metadata.yaml`.
 fn storage_file_of_dir(dir: &Path) -> Result<PathBuf, ReadError> {
@@ -294,8 +297,10 @@ fn storage_file_of_dir(dir: &Path) -> Result<PathBuf, ReadError> {
 }
 
 impl Bag {
-    /// Opens an `.mcap` file, a `.db3` file or a rosbag2 directory. The MCAP file is
-    /// memory-mapped; its summary (when present) is read, otherwise it is scanned once.
+    /// Opens an `.mcap` file, a `.db3` file, a ROS 1 `.bag` file or a rosbag2 directory. The
+    /// MCAP file is memory-mapped; its summary (when present) is read, otherwise it is scanned
+    /// once. A ROS 1 bag is read through a file handle; its index is read (or, without one, the
+    /// file scanned once).
     pub fn open(path: impl AsRef<Path>) -> Result<Bag, ReadError> {
         let path = path.as_ref();
         let file = if path.is_dir() { storage_file_of_dir(path)? } else { path.to_path_buf() };
@@ -320,14 +325,16 @@ impl Bag {
             return Ok(Bag { path: file, storage: Storage::Sqlite(Box::new(bag)), notes: Vec::new() });
         }
         if head.starts_with(ROSBAG1_MAGIC) {
-            return Err(ros1_error(&file));
+            let bag = Ros1Bag::open(&file)?;
+            let notes = bag.notes.clone();
+            return Ok(Bag { path: file, storage: Storage::Ros1(Box::new(bag)), notes });
         }
         if !head.starts_with(mcap::MAGIC) {
             return Err(ReadError::at_byte(
                 &file,
                 0,
                 format!(
-                    "expected the MCAP magic 89 4D 43 41 50 30 0D 0A or \"SQLite format 3\", got {:02X?}",
+                    "expected the MCAP magic 89 4D 43 41 50 30 0D 0A, \"SQLite format 3\" or \"#ROSBAG V2.0\", got {:02X?}",
                     &head[..head.len().min(8)]
                 ),
             ));
@@ -341,17 +348,23 @@ impl Bag {
         Ok(Bag { path: file, storage: Storage::Mcap(Box::new(bag)), notes })
     }
 
-    /// Opens MCAP bytes held in memory; `name` stands for the file in errors.
+    /// Opens MCAP or ROS 1 bag bytes held in memory; `name` stands for the file in errors.
     pub fn from_bytes(bytes: Vec<u8>, name: impl AsRef<Path>) -> Result<Bag, ReadError> {
         let name = name.as_ref();
         if bytes.starts_with(ROSBAG1_MAGIC) {
-            return Err(ros1_error(name));
+            let bag = Ros1Bag::from_bytes(name, bytes)?;
+            let notes = bag.notes.clone();
+            return Ok(Bag { path: name.to_path_buf(), storage: Storage::Ros1(Box::new(bag)), notes });
         }
         if bytes.starts_with(SQLITE_MAGIC) {
             return Err(ReadError::in_file(name, "sqlite3 bags can only be read from a file: use Bag::open"));
         }
         if !bytes.starts_with(mcap::MAGIC) {
-            return Err(ReadError::at_byte(name, 0, "expected the MCAP magic 89 4D 43 41 50 30 0D 0A"));
+            return Err(ReadError::at_byte(
+                name,
+                0,
+                "expected the MCAP magic 89 4D 43 41 50 30 0D 0A or the ROS 1 bag magic \"#ROSBAG V2.0\"",
+            ));
         }
         let bag = McapBag::open(name, Bytes::Owned(bytes))?;
         let notes = bag.notes.clone();
@@ -368,10 +381,12 @@ impl Bag {
         match self.storage {
             Storage::Mcap(_) => StorageKind::Mcap,
             Storage::Sqlite(_) => StorageKind::Sqlite3,
+            Storage::Ros1(_) => StorageKind::Ros1,
         }
     }
 
-    /// Notes on how the bag is read (e.g. an MCAP file without summary is scanned linearly).
+    /// Notes on how the bag is read (e.g. an MCAP file without summary, or a ROS 1 bag without
+    /// index, is scanned linearly).
     pub fn notes(&self) -> &[String] {
         &self.notes
     }
@@ -381,6 +396,7 @@ impl Bag {
         match &self.storage {
             Storage::Mcap(b) => &b.topics,
             Storage::Sqlite(b) => &b.topics,
+            Storage::Ros1(b) => &b.topics,
         }
     }
 
@@ -394,6 +410,7 @@ impl Bag {
         match &self.storage {
             Storage::Mcap(b) => b.message_count,
             Storage::Sqlite(b) => b.message_count,
+            Storage::Ros1(b) => b.message_count,
         }
     }
 
@@ -402,6 +419,7 @@ impl Bag {
         match &self.storage {
             Storage::Mcap(b) => b.time_span,
             Storage::Sqlite(b) => b.time_span,
+            Storage::Ros1(b) => b.time_span,
         }
     }
 
@@ -414,8 +432,8 @@ impl Bag {
     }
 
     /// The serialized messages of `topics` (all topics when empty) with log times in `range`
-    /// (which must be on [`Clock::Log`]), in log-time order. For MCAP files with a summary only
-    /// the chunks holding them are read.
+    /// (which must be on [`Clock::Log`]), in log-time order. For MCAP files with a summary and
+    /// for ROS 1 bags only the chunks holding them are read.
     pub fn messages(&self, topics: &[&str], range: Option<TimeRange>) -> Result<Messages<'_>, ReadError> {
         let set: BTreeSet<usize> = if topics.is_empty() {
             (0..self.topics().len()).collect()
@@ -434,6 +452,7 @@ impl Bag {
         let batches = match &self.storage {
             Storage::Mcap(b) => b.batches(&set, start, end),
             Storage::Sqlite(b) => b.batches(&set, start, end),
+            Storage::Ros1(b) => b.batches(&set, start, end),
         };
         Ok(Messages { bag: self, batches, buffer: VecDeque::new(), counts: vec![0; self.topics().len()], done: false })
     }

@@ -376,6 +376,8 @@ impl PointCloud2 {
 
 /// Smallest CDR size of a `PointField` (empty name, offset, datatype, count).
 const MIN_POINT_FIELD_BYTES: usize = 5 + 4 + 1 + 4;
+/// Smallest ROS 1 size of a `PointField` (its strings have no NUL).
+const MIN_POINT_FIELD_BYTES_ROS1: usize = 4 + 4 + 1 + 4;
 
 impl CdrMessage for PointCloud2 {
     const TYPE_NAME: &'static str = "sensor_msgs/msg/PointCloud2";
@@ -384,7 +386,8 @@ impl CdrMessage for PointCloud2 {
         let header = Header::read_field(r, "header")?;
         let height = r.u32("height")?;
         let width = r.u32("width")?;
-        let fields = nested_seq(r, "fields", MIN_POINT_FIELD_BYTES, |r| {
+        let min_field = if r.is_ros1() { MIN_POINT_FIELD_BYTES_ROS1 } else { MIN_POINT_FIELD_BYTES };
+        let fields = nested_seq(r, "fields", min_field, |r| {
             Ok(PointField {
                 name: r.string("name")?,
                 offset: r.u32("offset")?,

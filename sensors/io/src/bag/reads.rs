@@ -4,7 +4,8 @@
 //!
 //! Each read first checks that the topic exists (else the error lists the topics), that its type
 //! is one the read accepts (else the error names the type found and the types accepted) and that
-//! it is CDR-serialized. Per-message failures are errors at `topic message N`.
+//! it is CDR (ROS 2) or ROS 1 serialized ([`Serialization`]). Per-message failures are errors at
+//! `topic message N`.
 //!
 //! Frames and units: trajectories are `T_world_body` with `world = header.frame_id` and
 //! `body = child_frame_id` (Odometry) or the requested child (TF); stamps are header stamps in
@@ -13,7 +14,7 @@
 
 use super::camera_info::CameraInfo;
 use super::cdr::{same_type, CdrMessage, DecodeError};
-use super::decode::{decode, RosMessage};
+use super::decode::{decode_as, RosMessage, Serialization};
 use super::header::Header;
 use super::image::{CompressedImage, Image, ImageMessage};
 use super::imu::Imu;
@@ -35,9 +36,11 @@ pub const TRAJECTORY_TYPES: [&str; 3] =
 /// Why one message could not be converted; its text is complete but for the location.
 #[derive(Debug, thiserror::Error)]
 enum MessageError {
-    /// The CDR payload does not decode as the topic's type.
-    #[error("CDR {type_name}: {source}")]
+    /// The payload does not decode as the topic's type.
+    #[error("{} {type_name}: {source}", serialization.label())]
     Cdr {
+        /// How the payload is serialized.
+        serialization: Serialization,
         /// The topic's message type.
         type_name: String,
         /// What the decoder found.
@@ -99,9 +102,20 @@ impl<T> Iterator for Decoded<'_, T> {
     }
 }
 
-/// Decodes `data` as `T`, the error prefixed with `CDR <type>:`.
+/// The serialization of `topic`'s messages (CDR unless the topic says `ros1`; the reads check
+/// the format first, in `checked_topic`).
+fn serialization(topic: &TopicInfo) -> Serialization {
+    Serialization::of_format(&topic.serialization_format).unwrap_or(Serialization::Cdr)
+}
+
+/// Decodes `data` as `T`, the error prefixed with `CDR <type>:` (or `ROS 1 <type>:`).
 fn cdr<T: CdrMessage>(topic: &TopicInfo, data: &[u8]) -> Result<T, MessageError> {
-    T::from_cdr(data).map_err(|source| MessageError::Cdr { type_name: topic.type_name.clone(), source })
+    let serialization = serialization(topic);
+    serialization.decode(data).map_err(|source| MessageError::Cdr {
+        serialization,
+        type_name: topic.type_name.clone(),
+        source,
+    })
 }
 
 /// A conversion error of a message of `topic`, prefixed with `<type>:`.
@@ -187,13 +201,18 @@ fn stamp_of(m: &RosMessage) -> Option<i64> {
 }
 
 fn any_message(topic: &TopicInfo, data: &[u8]) -> Result<(i64, RosMessage), MessageError> {
-    let m = decode(&topic.type_name, data)
-        .map_err(|source| MessageError::Cdr { type_name: topic.type_name.clone(), source })?;
+    let serialization = serialization(topic);
+    let m = decode_as(serialization, &topic.type_name, data).map_err(|source| MessageError::Cdr {
+        serialization,
+        type_name: topic.type_name.clone(),
+        source,
+    })?;
     Ok((stamp_of(&m).unwrap_or(0), m))
 }
 
 impl Bag {
-    /// The topic `name`, checked to exist, to have one of the `accepted` types and to be CDR.
+    /// The topic `name`, checked to exist, to have one of the `accepted` types and to be CDR or
+    /// ROS 1 serialized.
     fn checked_topic(&self, name: &str, accepted: &[&str]) -> Result<&TopicInfo, ReadError> {
         let idx = self.topic_index(name)?;
         let t = self.topics().get(idx).ok_or_else(|| self.file_error(format!("no topic {name}")))?;
@@ -204,9 +223,9 @@ impl Bag {
                 accepted.join(", ")
             )));
         }
-        if !t.serialization_format.eq_ignore_ascii_case("cdr") {
+        if Serialization::of_format(&t.serialization_format).is_none() {
             return Err(self.file_error(format!(
-                "topic {name} has serialization format {:?}; expected cdr",
+                "topic {name} has serialization format {:?}; expected cdr or ros1",
                 t.serialization_format
             )));
         }

@@ -87,7 +87,8 @@ impl CdrMessage for TransformStamped {
 }
 
 /// Smallest CDR size of a `TransformStamped` (stamp, two empty strings, 7 doubles), used to
-/// bound the sequence count before allocating.
+/// bound the sequence count before allocating (a ROS 1 one is at least 76 bytes, so the bound
+/// holds for both).
 const MIN_TRANSFORM_STAMPED_BYTES: usize = 8 + 5 + 5 + 56;
 
 /// `tf2_msgs/msg/TFMessage`.
