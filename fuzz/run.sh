@@ -5,7 +5,7 @@
 set -uo pipefail
 cd "$(dirname "$0")"
 SECONDS_PER_TARGET="${1:-600}"
-TARGETS=(tum g2o pcd config mcap cdr)
+TARGETS=(tum g2o pcd config mcap cdr ros1)
 cargo +nightly fuzz build -O || exit 1
 status=0
 run() {

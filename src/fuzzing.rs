@@ -62,6 +62,21 @@ pub fn mcap(data: &[u8]) {
     }
 }
 
+/// The ROS 1 bag reader: open, then read and decode every message of every topic (ROS 1
+/// serialization), every trajectory and the TF tree.
+pub fn ros1(data: &[u8]) {
+    let Ok(bag) = Bag::from_bytes(data.to_vec(), "fuzz.bag") else { return };
+    let Ok(messages) = bag.messages(&[], None) else { return };
+    for m in messages.take(10_000) {
+        let Ok(m) = m else { break };
+        let _ = bag::decode_as(bag::Serialization::Ros1, &m.topic.type_name, &m.data);
+    }
+    for topic in bag.topics() {
+        let _ = bag.read_trajectory(&topic.name, None);
+    }
+    let _ = bag.read_tf(None);
+}
+
 /// The CDR decoders: the first byte picks the message type, the rest is the message.
 pub fn cdr(data: &[u8]) {
     let Some((&which, message)) = data.split_first() else { return };

@@ -1,7 +1,8 @@
 //! `rigcal inspect FILE`: what a recording or data file holds.
 //!
-//! * Bags (`.mcap`, `.db3`, rosbag2 folders): topics, message types, counts, rates and time
-//!   range, like `ros2 bag info`, served from the MCAP summary when the file has one.
+//! * Bags (`.mcap`, `.db3`, rosbag2 folders, ROS 1 `.bag`): topics, message types, counts,
+//!   rates and time range, like `ros2 bag info`, served from the MCAP summary or the ROS 1 bag's
+//!   index when the file has one.
 //! * Point clouds (`.pcd`, `.ply`): point count, organized shape, fields, finite points, bounds.
 //! * Trajectory files (TUM, KITTI, EuRoC, CSV): format, pose count, time range, mean rate,
 //!   path length and total rotation.

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 /// The command's arguments.
 #[derive(Clone, Debug, clap::Args)]
 pub struct Args {
-    /// An .mcap / .db3 file or rosbag2 folder, a .pcd / .ply cloud, or a trajectory file.
+    /// An .mcap / .db3 file, rosbag2 folder or ROS 1 .bag, a .pcd / .ply cloud, or a trajectory file.
     pub file: PathBuf,
     /// Print JSON instead of the table.
     #[arg(long)]

@@ -60,3 +60,8 @@ fn mcap_seeds() {
 fn cdr_seeds() {
     run_corpus("cdr", rigcal::fuzzing::cdr);
 }
+
+#[test]
+fn ros1_seeds() {
+    run_corpus("ros1", rigcal::fuzzing::ros1);
+}

@@ -47,7 +47,7 @@ pub struct TrajectorySource {
     /// The stamps file of a KITTI trajectory (default: `<stem>_times.txt` or `times.txt`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub times: Option<PathBuf>,
-    /// A recording (`.mcap`, `.db3`, or a rosbag2 folder).
+    /// A recording (`.mcap`, `.db3`, a rosbag2 folder, or a ROS 1 `.bag`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bag: Option<PathBuf>,
     /// The pose topic of `bag`.

@@ -69,7 +69,7 @@ impl PointTimeUnit {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LidarOdometrySource {
-    /// The recording (`.mcap`, `.db3`, or a rosbag2 folder); relative to the config's folder.
+    /// The recording (`.mcap`, `.db3`, a rosbag2 folder, or a ROS 1 `.bag`); relative to the config's folder.
     pub bag: PathBuf,
     /// The `sensor_msgs/PointCloud2` topic.
     pub scans: String,
