@@ -9,7 +9,7 @@ mod ros1_writer;
 
 use rigcal_io::bag::point_cloud2::{FLOAT32, UINT16, UINT8};
 use rigcal_io::bag::{inspect, Bag, RosMessage, StorageKind, TimeRange};
-use ros1_writer::{Compression, Conn, Field, Msg};
+use ros1_writer::{Compression, Conn, Field, ImuRow, Msg};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 
@@ -342,18 +342,20 @@ fn truncated_message_names_topic_index_and_field() {
 // Bags written here: Imu and PointCloud2, every compression, indexed or not
 // ---------------------------------------------------------------------------------------------
 
-/// Imu samples: (sec, nsec, gyro, acc, covariance diagonal).
-fn imu_rows() -> Vec<(u32, u32, [f64; 3], [f64; 3], f64)> {
+/// The Imu messages: stamps 0.2 s apart, covariances `c · I`.
+fn imu_rows() -> Vec<ImuRow> {
     (0..12)
         .map(|i| {
             let k = f64::from(i);
-            (
-                1_700_000_000 + i / 5,
-                (i % 5) * 200_000_000 + 17,
-                [0.01 * k, -0.02, 0.3],
-                [0.1, 9.81 - 0.001 * k, -0.2 * k],
-                1e-4 * (1.0 + k),
-            )
+            let c = 1e-4 * (1.0 + k);
+            ImuRow {
+                sec: 1_700_000_000 + i / 5,
+                nsec: (i % 5) * 200_000_000 + 17,
+                q: [0.0, 0.0, 0.0, 1.0],
+                gyro: [0.01 * k, -0.02, 0.3],
+                acc: [0.1, 9.81 - 0.001 * k, -0.2 * k],
+                cov: [c, 0.0, 0.0, 0.0, c, 0.0, 0.0, 0.0, c],
+            }
         })
         .collect()
 }
@@ -395,14 +397,10 @@ fn fields() -> Vec<Field<'static>> {
 fn written_bag(index: bool) -> Vec<u8> {
     let conns = [Conn::new(3, "/imu/data", "sensor_msgs/Imu"), Conn::new(8, "/points", "sensor_msgs/PointCloud2")];
     let mut all = Vec::new();
-    for (i, (sec, nsec, g, a, c)) in imu_rows().into_iter().enumerate() {
-        let cov = [c, 0.0, 0.0, 0.0, c, 0.0, 0.0, 0.0, c];
+    for (i, row) in imu_rows().iter().enumerate() {
+        let (sec, nsec) = (row.sec, row.nsec);
         let t = u64::from(sec) * 1_000_000_000 + u64::from(nsec);
-        all.push(Msg {
-            conn: 3,
-            time_ns: t + 1000,
-            data: ros1_writer::imu(i as u32, sec, nsec, "imu", [0.0, 0.0, 0.0, 1.0], g, a, cov),
-        });
+        all.push(Msg { conn: 3, time_ns: t + 1000, data: ros1_writer::imu(i as u32, "imu", row) });
         if i % 4 == 0 {
             let k = i as u32 / 4;
             let data = cloud_bytes(&cloud_points(k));
@@ -428,7 +426,9 @@ fn check_written(bag: &Bag) {
     let rows = imu_rows();
     assert_eq!(samples.len(), rows.len());
     let decoded: Vec<RosMessage> = bag.read_decoded("/imu/data", None).unwrap().map(|m| m.unwrap()).collect();
-    for ((s, (sec, nsec, g, a, c)), m) in samples.iter().zip(&rows).zip(&decoded) {
+    for ((s, row), m) in samples.iter().zip(&rows).zip(&decoded) {
+        let ImuRow { sec, nsec, gyro: g, acc: a, .. } = row;
+        let c = &row.cov[0];
         let RosMessage::Imu(m) = m else { panic!("{m:?}") };
         assert_eq!((m.header.stamp.sec as u32, m.header.stamp.nanosec), (*sec, *nsec));
         assert_eq!(m.header.frame_id, "imu");

@@ -238,20 +238,24 @@ impl Ser {
     }
 }
 
-/// A ROS 1 `sensor_msgs/Imu`: header, orientation (x y z w), its covariance, angular velocity,
-/// its covariance, linear acceleration, its covariance.
-pub fn imu(
-    seq: u32,
-    sec: u32,
-    nsec: u32,
-    frame: &str,
-    q: [f64; 4],
-    gyro: [f64; 3],
-    acc: [f64; 3],
-    cov: [f64; 9],
-) -> Vec<u8> {
+/// The content of an Imu message: stamp, orientation (x y z w), angular velocity, linear
+/// acceleration and the covariance given to both.
+#[derive(Clone, Copy, Debug)]
+pub struct ImuRow {
+    pub sec: u32,
+    pub nsec: u32,
+    pub q: [f64; 4],
+    pub gyro: [f64; 3],
+    pub acc: [f64; 3],
+    pub cov: [f64; 9],
+}
+
+/// A ROS 1 `sensor_msgs/Imu`: header, orientation (x y z w), its covariance (zeros), angular
+/// velocity, its covariance, linear acceleration, its covariance.
+pub fn imu(seq: u32, frame: &str, r: &ImuRow) -> Vec<u8> {
     let mut s = Ser::default();
-    s.header(seq, sec, nsec, frame).f64s(&q).f64s(&[0.0; 9]).f64s(&gyro).f64s(&cov).f64s(&acc).f64s(&cov);
+    s.header(seq, r.sec, r.nsec, frame).f64s(&r.q).f64s(&[0.0; 9]).f64s(&r.gyro).f64s(&r.cov);
+    s.f64s(&r.acc).f64s(&r.cov);
     s.0
 }
 
