@@ -6,10 +6,13 @@
 //!
 //! # Time and frames
 //!
-//! Stamps are header stamps in seconds. The per-point time field is the first of
-//! [`rigcal_io::pointcloud::TIME_FIELD_NAMES`] present (or the one named), multiplied by
-//! `point_time_unit_s` (1 for seconds, 1e-9 for the `uint32` nanoseconds of Livox / Ouster
-//! drivers); values above 1e5 s are taken as absolute times and the header stamp is subtracted.
+//! Stamps are header stamps in seconds. The per-point time field is the one named, else the one
+//! of the driver recognised from the clouds' fields ([`rigcal_io::bag::point_formats`]: Ouster
+//! `t`, Velodyne `time`, Hesai / RoboSense / Livox `timestamp`, Livox `offset_time` and
+//! `CustomMsg`), else the first of [`rigcal_io::pointcloud::TIME_FIELD_NAMES`] present. Its values
+//! are multiplied by `point_time_unit_s` when given, else by the recognised driver's unit (1e-9
+//! for nanoseconds), else taken as seconds; values above 1e5 s are taken as absolute times and
+//! the header stamp is subtracted.
 //! The frame's start is `t_s = stamp + min_i τ_i` and each point's offset `τ_i − min τ`, so stamps
 //! at the start or at the end of the sweep both work. The scan period `T` (the state of a frame
 //! is at `t_s + T`) is the median spacing of the first frames' stamps.
@@ -30,7 +33,7 @@ use super::initialization::{initialize_from_imu, Initialization, InitializationO
 use super::lio_odometry::{LioOdometry, LioOptions};
 use rigcal_engine::SE3;
 use rigcal_io::bag::decode::RosMessage;
-use rigcal_io::bag::{Bag, TimeRange};
+use rigcal_io::bag::{Bag, PointFormat, TimeRange};
 use rigcal_io::error::ReadError;
 use rigcal_io::pointcloud::{PointCloud, TIME_FIELD_NAMES};
 use rigcal_io::scan::LidarFrame;
@@ -54,10 +57,11 @@ pub struct BagLioSettings {
     pub imu_lidar: Option<SE3>,
     /// IMU noise densities and gravity (world z up).
     pub noise: ImuNoise,
-    /// The per-point time field; `None` takes the first of [`TIME_FIELD_NAMES`] present.
+    /// The per-point time field; `None` takes the recognised driver's, else the first of
+    /// [`TIME_FIELD_NAMES`] present.
     pub point_time_field: Option<String>,
-    /// Seconds per unit of the time field.
-    pub point_time_unit_s: f64,
+    /// Seconds per unit of the time field; `None` takes the recognised driver's unit, else 1.
+    pub point_time_unit_s: Option<f64>,
     /// Scans (header stamps) to use; `None` for all.
     pub time_range: Option<TimeRange>,
     /// Initialization from the IMU.
@@ -84,7 +88,7 @@ impl BagLioSettings {
             imu_lidar: None,
             noise,
             point_time_field: None,
-            point_time_unit_s: 1.0,
+            point_time_unit_s: None,
             time_range: None,
             initialization: InitializationOptions { gravity_mps2: noise.gravity.norm(), ..Default::default() },
             degeneracy_ratio: super::degeneracy::DEFAULT_DEGENERACY_RATIO,
@@ -126,6 +130,10 @@ pub struct BagLioRun {
     pub scan_period_s: f64,
     /// The per-point time field used.
     pub point_time_field: String,
+    /// Seconds per unit of the time field used.
+    pub point_time_unit_s: f64,
+    /// The driver recognised from the clouds' fields, if any.
+    pub point_format: Option<PointFormat>,
     /// Processing time of the odometry itself (reading excluded), s.
     pub odometry_seconds: f64,
 }
@@ -304,9 +312,16 @@ pub fn run_lio_on_bag(
         return Err(BagLioError::TooFewScans { path, topic: s.scans_topic.clone(), frames: buffered.len() });
     }
     let first = &buffered[0];
-    let time_field = match &s.point_time_field {
-        Some(f) => f.clone(),
-        None => first.point_times().map(|(n, _)| n.to_string()).unwrap_or_default(),
+    let point_format = bag.point_format(&s.scans_topic)?;
+    let time_field = match (&s.point_time_field, &point_format) {
+        (Some(f), _) => f.clone(),
+        (None, Some(p)) => p.time_field.clone(),
+        (None, None) => first.point_times().map(|(n, _)| n.to_string()).unwrap_or_default(),
+    };
+    let unit_s = match (s.point_time_unit_s, &point_format) {
+        (Some(u), _) => u,
+        (None, Some(p)) if p.time_field == time_field => p.time_unit_s,
+        _ => 1.0,
     };
     if first.channel(&time_field).is_none() {
         return Err(BagLioError::NoTimeField {
@@ -357,7 +372,7 @@ pub fn run_lio_on_bag(
         (Some(a), Some(b)) => (a.stamp, b.stamp),
         _ => return Err(coverage("no IMU sample in the scans' time range".into())),
     };
-    let frame0 = to_frame(first, &time_field, s.point_time_unit_s).map_err(|m| BagLioError::Odometry {
+    let frame0 = to_frame(first, &time_field, unit_s).map_err(|m| BagLioError::Odometry {
         path: path.clone(),
         topic: s.scans_topic.clone(),
         index: 0,
@@ -397,7 +412,7 @@ pub fn run_lio_on_bag(
             index,
             source,
         };
-        let frame = to_frame(&cloud, &time_field, s.point_time_unit_s).map_err(|m| {
+        let frame = to_frame(&cloud, &time_field, unit_s).map_err(|m| {
             odo_err(LioError::MalformedScan { stamp_s: cloud.stamp.unwrap_or(f64::NAN), reason: m.to_string() })
         })?;
         let t_e = frame.stamp_s + period;
@@ -465,6 +480,8 @@ pub fn run_lio_on_bag(
         imu_lidar,
         scan_period_s: period,
         point_time_field: time_field,
+        point_time_unit_s: unit_s,
+        point_format,
         odometry_seconds,
     })
 }

@@ -11,9 +11,11 @@
 //! ```
 //!
 //! Optional keys: `T_imu_lidar = { q_xyzw = [...], t_xyz_m = [...] }` (else the bag's TF tree
-//! between the IMU's and the clouds' frames), `gravity_mps2` (9.81), `point_time_field` (else the
-//! first of `time`, `t`, `timestamp`, `offset_time`, `time_offset`, `stamp`), `point_time_unit`
-//! (`s` default, `ms`, `us`, `ns`), `start_s` / `end_s` (header stamps of the scans),
+//! between the IMU's and the clouds' frames), `gravity_mps2` (9.81), `point_time_field` and
+//! `point_time_unit` (`s`, `ms`, `us`, `ns`) (else those of the LiDAR driver recognised from the
+//! clouds' fields, Ouster, Velodyne, Hesai, RoboSense or Livox, see
+//! [`rigcal_io::bag::point_formats`]; else the first of `time`, `t`, `timestamp`, `offset_time`,
+//! `time_offset`, `stamp`, in seconds), `start_s` / `end_s` (header stamps of the scans),
 //! `scan_voxel_m` (registration downsampling, 0.5 m). The noise densities are those of the IMU's
 //! data sheet or Kalibr's `imu.yaml`, in the units above; they must be finite and `> 0`.
 //!
@@ -89,12 +91,13 @@ pub struct LidarOdometrySource {
     /// `T_imu_lidar`; absent: from the bag's TF tree.
     #[serde(default, rename = "T_imu_lidar", skip_serializing_if = "Option::is_none")]
     pub imu_lidar: Option<QuaternionPose>,
-    /// The per-point time field; absent: the first of the usual names.
+    /// The per-point time field; absent: the recognised driver's, else the first of the usual
+    /// names.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub point_time_field: Option<String>,
-    /// Unit of the per-point time field.
-    #[serde(default)]
-    pub point_time_unit: PointTimeUnit,
+    /// Unit of the per-point time field; absent: the recognised driver's, else seconds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub point_time_unit: Option<PointTimeUnit>,
     /// Use scans from this header stamp on (seconds).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub start_s: Option<f64>,
@@ -179,7 +182,7 @@ impl LidarOdometrySource {
             None => None,
         };
         s.point_time_field = self.point_time_field.clone();
-        s.point_time_unit_s = self.point_time_unit.seconds();
+        s.point_time_unit_s = self.point_time_unit.map(PointTimeUnit::seconds);
         s.scan_voxel_size = self.scan_voxel_m;
         if self.start_s.is_some() || self.end_s.is_some() {
             s.time_range =

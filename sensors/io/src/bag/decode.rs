@@ -10,6 +10,7 @@ use super::cdr::{normalize_type_name, CdrMessage, DecodeError};
 use super::header::Header;
 use super::image::{CompressedImage, Image};
 use super::imu::Imu;
+use super::livox::LivoxCustomMsg;
 use super::point_cloud2::PointCloud2;
 use super::pose::{Odometry, PoseStamped, PoseWithCovarianceStamped};
 use super::tf::{TfMessage, TransformStamped};
@@ -43,10 +44,12 @@ pub enum RosMessage {
     Image(Image),
     /// `sensor_msgs/msg/CompressedImage`.
     CompressedImage(CompressedImage),
+    /// `livox_ros_driver/CustomMsg` / `livox_ros_driver2/msg/CustomMsg`.
+    LivoxCustomMsg(LivoxCustomMsg),
 }
 
 /// The full names (`pkg/msg/Type`) of the types [`decode`] supports.
-pub const SUPPORTED_TYPES: [&str; 11] = [
+pub const SUPPORTED_TYPES: [&str; 12] = [
     Header::TYPE_NAME,
     PoseStamped::TYPE_NAME,
     PoseWithCovarianceStamped::TYPE_NAME,
@@ -58,6 +61,7 @@ pub const SUPPORTED_TYPES: [&str; 11] = [
     CameraInfo::TYPE_NAME,
     Image::TYPE_NAME,
     CompressedImage::TYPE_NAME,
+    LivoxCustomMsg::TYPE_NAME,
 ];
 
 /// How a message payload is serialized.
@@ -125,6 +129,7 @@ pub fn decode_as(serialization: Serialization, type_name: &str, bytes: &[u8]) ->
         "sensor_msgs/CameraInfo" => RosMessage::CameraInfo(s.decode(bytes)?),
         "sensor_msgs/Image" => RosMessage::Image(s.decode(bytes)?),
         "sensor_msgs/CompressedImage" => RosMessage::CompressedImage(s.decode(bytes)?),
+        "livox_ros_driver/CustomMsg" | "livox_ros_driver2/CustomMsg" => RosMessage::LivoxCustomMsg(s.decode(bytes)?),
         _ => {
             return Err(DecodeError::new(
                 "",

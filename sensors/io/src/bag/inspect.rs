@@ -8,6 +8,7 @@
 //! from SQL aggregates. Times are log (receive) times; the rate of a topic is its message count over
 //! the bag's duration.
 
+use super::point_formats::PointFormat;
 use super::{Bag, Storage, StorageKind};
 use crate::error::ReadError;
 use std::collections::BTreeMap;
@@ -27,6 +28,9 @@ pub struct TopicSummary {
     pub message_count: Option<u64>,
     /// Mean rate (count / bag duration) in Hz, when defined.
     pub rate_hz: Option<f64>,
+    /// The LiDAR driver's point format, for a point topic whose layout is recognised.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub point_format: Option<PointFormat>,
 }
 
 /// What `ros2 bag info` shows, and a little more.
@@ -111,8 +115,8 @@ fn human_size(b: u64) -> String {
 }
 
 impl Bag {
-    /// The summary of this bag (cheap: from the MCAP summary / SQL aggregates / the scan done
-    /// when opening).
+    /// The summary of this bag (cheap: from the MCAP summary / SQL aggregates / the ROS 1 index
+    /// / the scan done when opening, and the first message of each point topic).
     pub fn info(&self) -> BagInfo {
         let span = self.time_span_ns();
         let duration_s = span.map(|(a, b)| b.saturating_sub(a) as f64 * 1e-9).unwrap_or(0.0);
@@ -125,6 +129,8 @@ impl Bag {
                 serialization_format: t.serialization_format.clone(),
                 message_count: t.message_count,
                 rate_hz: t.message_count.filter(|_| duration_s > 0.0).map(|n| n as f64 / duration_s),
+                // A message that does not decode shows no format here; reading the topic reports it.
+                point_format: self.point_format(&t.name).ok().flatten(),
             })
             .collect();
         let (size_bytes, chunk_count, compression, profile, library, from_summary) = match &self.storage {
@@ -204,9 +210,10 @@ impl fmt::Display for BagInfo {
             let head = if i == 0 { "Topic information: " } else { pad };
             let count = t.message_count.map(|n| n.to_string()).unwrap_or_else(|| "?".to_string());
             let rate = t.rate_hz.map(|r| format!("{r:.2} Hz")).unwrap_or_else(|| "-".to_string());
+            let points = t.point_format.as_ref().map(|p| format!(" | Points: {p}")).unwrap_or_default();
             writeln!(
                 f,
-                "{head}Topic: {} | Type: {} | Count: {count} | Serialization Format: {} | Rate: {rate}",
+                "{head}Topic: {} | Type: {} | Count: {count} | Serialization Format: {} | Rate: {rate}{points}",
                 t.name, t.type_name, t.serialization_format
             )?;
         }

@@ -14,7 +14,9 @@
 //! * [`Bag::messages`]: raw serialized messages of some topics in a log-time range;
 //! * typed reads (in [`reads`]): [`Bag::read_trajectory`] (PoseStamped,
 //!   PoseWithCovarianceStamped, Odometry), [`Bag::read_tf_trajectory`] (frame chains through
-//!   `/tf` and `/tf_static`), [`Bag::read_imu`], [`Bag::read_point_clouds`] (streaming),
+//!   `/tf` and `/tf_static`), [`Bag::read_imu`], [`Bag::read_point_clouds`] (PointCloud2 or
+//!   Livox CustomMsg, streaming; [`Bag::point_format`] tells the driver and its per-point time
+//!   convention, see [`point_formats`]),
 //!   [`Bag::read_camera_info`], [`Bag::read_images`] (raw and compressed, streaming);
 //! * [`inspect()`] / [`Bag::info`]: a `ros2 bag info`-like [`BagInfo`], from the MCAP summary
 //!   or the ROS 1 bag's index when there is one (nothing decoded).
@@ -48,10 +50,12 @@ pub mod header;
 pub mod image;
 pub mod imu;
 pub mod inspect;
+pub mod livox;
 pub mod mcap_read;
 mod mcap_records;
 pub mod mcap_write;
 pub mod point_cloud2;
+pub mod point_formats;
 pub mod pose;
 pub mod reads;
 pub mod ros1_decode;
@@ -71,8 +75,10 @@ pub use decode::{decode, decode_as, RosMessage, Serialization};
 pub use header::{Header, Time};
 pub use image::{CompressedImage, Image, ImageMessage};
 pub use inspect::{inspect, BagInfo, TopicSummary};
+pub use livox::{LivoxCustomMsg, LivoxPoint};
 pub use mcap_write::BagWriter;
 pub use point_cloud2::{PointCloud2, PointField};
+pub use point_formats::{LidarDriver, PointFormat, TimeReference};
 pub use reads::Decoded;
 pub use tf_tree::{DisconnectedFrames, TfBuffer, TfError};
 

@@ -18,6 +18,7 @@ use super::decode::{decode_as, RosMessage, Serialization};
 use super::header::Header;
 use super::image::{CompressedImage, Image, ImageMessage};
 use super::imu::Imu;
+use super::livox::{is_livox_custom, LivoxCustomMsg, LIVOX_CUSTOM_TYPES};
 use super::point_cloud2::PointCloud2;
 use super::pose::{ros_pose_covariance_to_rigcal, Odometry, Pose, PoseStamped, PoseWithCovarianceStamped};
 use super::tf::TfMessage;
@@ -165,6 +166,10 @@ fn imu_sample(topic: &TopicInfo, data: &[u8]) -> Result<(i64, ImuSample), Messag
 }
 
 fn point_cloud(topic: &TopicInfo, data: &[u8]) -> Result<(i64, PointCloud), MessageError> {
+    if is_livox_custom(&topic.type_name) {
+        let m: LivoxCustomMsg = cdr(topic, data)?;
+        return Ok((m.header.stamp.nanos(), m.to_point_cloud().map_err(content(topic))?));
+    }
     let m: PointCloud2 = cdr(topic, data)?;
     Ok((m.header.stamp.nanos(), m.to_point_cloud().map_err(content(topic))?))
 }
@@ -197,6 +202,7 @@ fn stamp_of(m: &RosMessage) -> Option<i64> {
         RosMessage::CameraInfo(x) => x.header.stamp.nanos(),
         RosMessage::Image(x) => x.header.stamp.nanos(),
         RosMessage::CompressedImage(x) => x.header.stamp.nanos(),
+        RosMessage::LivoxCustomMsg(x) => x.header.stamp.nanos(),
     })
 }
 
@@ -383,14 +389,16 @@ impl Bag {
         self.decoded(topic, &[Imu::TYPE_NAME], range, imu_sample)?.collect()
     }
 
-    /// The clouds of a `sensor_msgs/PointCloud2` topic, decoded one at a time as the iterator
-    /// is advanced (see [`super::point_cloud2`] for the field mapping).
+    /// The clouds of a `sensor_msgs/PointCloud2` or Livox `CustomMsg` topic, decoded one at a
+    /// time as the iterator is advanced (see [`super::point_cloud2`] and [`super::livox`] for the
+    /// field mapping).
     pub fn read_point_clouds(
         &self,
         topic: &str,
         range: Option<TimeRange>,
     ) -> Result<Decoded<'_, PointCloud>, ReadError> {
-        self.decoded(topic, &[PointCloud2::TYPE_NAME], range, point_cloud)
+        let [a, b] = LIVOX_CUSTOM_TYPES;
+        self.decoded(topic, &[PointCloud2::TYPE_NAME, a, b], range, point_cloud)
     }
 
     /// The messages of a `sensor_msgs/CameraInfo` topic.
