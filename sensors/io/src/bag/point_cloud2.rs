@@ -23,7 +23,8 @@
 //! field's own units (a field with `count > 1` becomes channels `name_0`, `name_1`, …). Per-point
 //! time fields keep their driver's name and units, e.g. Livox `timestamp` (float64, ns) /
 //! `offset_time` (uint32, ns), Ouster `t` (uint32, ns since the scan stamp), Velodyne `time`
-//! (float32, s since the scan stamp); see [`crate::pointcloud::TIME_FIELD_NAMES`]. A PCL-style
+//! (float32, s since the scan stamp); see [`crate::pointcloud::TIME_FIELD_NAMES`], and
+//! [`super::point_formats`] for telling the driver and its time convention from the fields. A PCL-style
 //! packed colour (`rgb` / `rgba` stored as FLOAT32) is reinterpreted as its `uint32` bit
 //! pattern. NaN points are kept (organized clouds keep their `width × height` shape); the stamp
 //! and frame come from the header.
