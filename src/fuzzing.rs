@@ -63,7 +63,7 @@ pub fn mcap(data: &[u8]) {
 }
 
 /// The ROS 1 bag reader: open, then read and decode every message of every topic (ROS 1
-/// serialization), every trajectory and the TF tree.
+/// serialization), every trajectory, point topic (with its driver's format) and the TF tree.
 pub fn ros1(data: &[u8]) {
     let Ok(bag) = Bag::from_bytes(data.to_vec(), "fuzz.bag") else { return };
     let Ok(messages) = bag.messages(&[], None) else { return };
@@ -73,6 +73,14 @@ pub fn ros1(data: &[u8]) {
     }
     for topic in bag.topics() {
         let _ = bag.read_trajectory(&topic.name, None);
+        let _ = bag.point_format(&topic.name);
+        if let Ok(clouds) = bag.read_point_clouds(&topic.name, None) {
+            for c in clouds.take(100) {
+                if c.is_err() {
+                    break;
+                }
+            }
+        }
     }
     let _ = bag.read_tf(None);
 }

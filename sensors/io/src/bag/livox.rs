@@ -78,10 +78,8 @@ const MIN_POINT_BYTES: usize = 4 + 12 + 3;
 impl LivoxCustomMsg {
     /// The points as a [`PointCloud`] (see the module documentation).
     pub fn to_point_cloud(&self) -> Result<PointCloud, DecodeError> {
-        let stamp_ns = self.header.stamp.nanos();
-        let base = i64::try_from(self.timebase)
-            .map_err(|_| DecodeError::new("timebase", format!("{} ns is beyond the i64 range", self.timebase)))?;
-        let shift = (base - stamp_ns) as f64;
+        // i128: the difference of a u64 and an i64 stamp always fits.
+        let shift = (i128::from(self.timebase) - i128::from(self.header.stamp.nanos())) as f64;
         let n = self.points.len();
         let mut points = Vec::with_capacity(n);
         let mut ch: [Vec<f64>; 4] = std::array::from_fn(|_| Vec::with_capacity(n));
