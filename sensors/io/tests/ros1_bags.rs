@@ -8,7 +8,14 @@
 mod ros1_writer;
 
 use rigcal_io::bag::point_cloud2::{FLOAT32, UINT16, UINT8};
-use rigcal_io::bag::{inspect, Bag, RosMessage, StorageKind, TimeRange};
+use rigcal_io::bag::pose::{
+    Odometry, Pose, PoseWithCovariance, PoseWithCovarianceStamped, Quaternion, TwistWithCovariance,
+};
+use rigcal_io::bag::tf::{Transform, TransformStamped};
+use rigcal_io::bag::{
+    inspect, Bag, CameraInfo, CompressedImage, Header, Image, RegionOfInterest, RosMessage, StorageKind, Time,
+    TimeRange,
+};
 use ros1_writer::{Compression, Conn, Field, ImuRow, Msg};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
@@ -510,4 +517,145 @@ fn written_bag_truncated_everywhere_never_panics() {
         }));
         assert!(r.is_ok(), "panic at cut {cut}");
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Every other supported type, serialized by hand to its ROS 1 `.msg` field order
+// ---------------------------------------------------------------------------------------------
+
+/// `Header` with seq, 1 700 000 001.5 s, `frame`.
+fn header_of(frame: &str) -> Header {
+    Header { stamp: Time { sec: 1_700_000_001, nanosec: 500_000_000 }, frame_id: frame.into() }
+}
+
+fn ser_header(s: &mut ros1_writer::Ser, frame: &str) {
+    s.header(42, 1_700_000_001, 500_000_000, frame);
+}
+
+/// `geometry_msgs/Pose`: position x y z, orientation x y z w.
+fn ser_pose(s: &mut ros1_writer::Ser, p: &Pose) {
+    let q = p.orientation;
+    s.f64s(&p.position).f64s(&[q.x, q.y, q.z, q.w]);
+}
+
+fn sample_pose() -> Pose {
+    Pose { position: [1.0, -2.0, 0.5], orientation: Quaternion { x: 0.0, y: 0.0, z: 0.6, w: 0.8 } }
+}
+
+fn covariance(scale: f64) -> [f64; 36] {
+    std::array::from_fn(|i| if i % 7 == 0 { scale * (1.0 + i as f64) } else { 0.0 })
+}
+
+#[test]
+fn every_supported_type_decodes_from_ros1() {
+    use rigcal_io::bag::ros1_decode::decode_ros1;
+    let pose = sample_pose();
+
+    // geometry_msgs/PoseWithCovarianceStamped: Header; PoseWithCovariance (Pose, float64[36]).
+    let mut s = ros1_writer::Ser::default();
+    ser_header(&mut s, "map");
+    ser_pose(&mut s, &pose);
+    s.f64s(&covariance(0.01));
+    let expected = PoseWithCovarianceStamped {
+        header: header_of("map"),
+        pose: PoseWithCovariance { pose, covariance: covariance(0.01) },
+    };
+    assert_eq!(
+        decode_ros1("geometry_msgs/PoseWithCovarianceStamped", &s.0).unwrap(),
+        RosMessage::PoseWithCovarianceStamped(expected)
+    );
+
+    // nav_msgs/Odometry: Header; string child_frame_id; PoseWithCovariance; TwistWithCovariance
+    // (Twist (linear, angular), float64[36]).
+    let mut s = ros1_writer::Ser::default();
+    ser_header(&mut s, "odom");
+    s.string("base_link");
+    ser_pose(&mut s, &pose);
+    s.f64s(&covariance(0.02)).f64s(&[0.5, 0.0, 0.0, 0.0, 0.0, 0.1]).f64s(&covariance(0.03));
+    let expected = Odometry {
+        header: header_of("odom"),
+        child_frame_id: "base_link".into(),
+        pose: PoseWithCovariance { pose, covariance: covariance(0.02) },
+        twist: TwistWithCovariance { linear: [0.5, 0.0, 0.0], angular: [0.0, 0.0, 0.1], covariance: covariance(0.03) },
+    };
+    assert_eq!(decode_ros1("nav_msgs/Odometry", &s.0).unwrap(), RosMessage::Odometry(expected));
+
+    // geometry_msgs/TransformStamped: Header; string child_frame_id; Transform (translation,
+    // rotation).
+    let mut s = ros1_writer::Ser::default();
+    ser_header(&mut s, "base_link");
+    s.string("lidar");
+    ser_pose(&mut s, &pose);
+    let expected = TransformStamped {
+        header: header_of("base_link"),
+        child_frame_id: "lidar".into(),
+        transform: Transform { translation: pose.position, rotation: pose.orientation },
+    };
+    assert_eq!(decode_ros1("geometry_msgs/TransformStamped", &s.0).unwrap(), RosMessage::TransformStamped(expected));
+
+    // sensor_msgs/Image: Header; uint32 height, width; string encoding; uint8 is_bigendian;
+    // uint32 step; uint8[] data.
+    let pixels: Vec<u8> = (0..24).collect();
+    let mut s = ros1_writer::Ser::default();
+    ser_header(&mut s, "cam");
+    s.u32(2).u32(4).string("rgb8").u8(0).u32(12).bytes(&pixels);
+    let expected = Image {
+        header: header_of("cam"),
+        height: 2,
+        width: 4,
+        encoding: "rgb8".into(),
+        is_bigendian: false,
+        step: 12,
+        data: pixels.clone(),
+    };
+    assert_eq!(decode_ros1("sensor_msgs/Image", &s.0).unwrap(), RosMessage::Image(expected));
+
+    // sensor_msgs/CompressedImage: Header; string format; uint8[] data.
+    let mut s = ros1_writer::Ser::default();
+    ser_header(&mut s, "cam");
+    s.string("jpeg").bytes(&pixels[..5]);
+    let expected = CompressedImage { header: header_of("cam"), format: "jpeg".into(), data: pixels[..5].to_vec() };
+    assert_eq!(decode_ros1("sensor_msgs/CompressedImage", &s.0).unwrap(), RosMessage::CompressedImage(expected));
+
+    // sensor_msgs/CameraInfo: Header; uint32 height, width; string distortion_model;
+    // float64[] D; float64[9] K; float64[9] R; float64[12] P; uint32 binning_x, binning_y;
+    // RegionOfInterest (uint32 x_offset, y_offset, height, width; bool do_rectify).
+    let k = [500.0, 0.0, 320.0, 0.0, 505.0, 240.0, 0.0, 0.0, 1.0];
+    let r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+    let p = [500.0, 0.0, 320.0, 0.0, 0.0, 505.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+    let d = [-0.1, 0.01, 0.001, -0.002, 0.0];
+    let mut s = ros1_writer::Ser::default();
+    ser_header(&mut s, "cam_optical");
+    s.u32(480).u32(640).string("plumb_bob").u32(5).f64s(&d).f64s(&k).f64s(&r).f64s(&p);
+    s.u32(1).u32(2).u32(10).u32(20).u32(100).u32(200).u8(1);
+    let expected = CameraInfo {
+        header: header_of("cam_optical"),
+        height: 480,
+        width: 640,
+        distortion_model: "plumb_bob".into(),
+        d: d.to_vec(),
+        k,
+        r,
+        p,
+        binning_x: 1,
+        binning_y: 2,
+        roi: RegionOfInterest { x_offset: 10, y_offset: 20, height: 100, width: 200, do_rectify: true },
+    };
+    assert_eq!(decode_ros1("sensor_msgs/CameraInfo", &s.0).unwrap(), RosMessage::CameraInfo(expected.clone()));
+
+    // The typed reads take them from a bag: camera info and images.
+    let conns = [Conn::new(0, "/cam/info", "sensor_msgs/CameraInfo"), Conn::new(1, "/cam/image", "sensor_msgs/Image")];
+    let mut img = ros1_writer::Ser::default();
+    ser_header(&mut img, "cam");
+    img.u32(2).u32(4).string("rgb8").u8(0).u32(12).bytes(&pixels);
+    let msgs = vec![Msg { conn: 0, time_ns: 5, data: s.0.clone() }, Msg { conn: 1, time_ns: 6, data: img.0 }];
+    let bag = Bag::from_bytes(ros1_writer::write_bag(&conns, &[(Compression::Lz4, msgs)], true), "cam.bag").unwrap();
+    assert_eq!(bag.read_camera_info("/cam/info", None).unwrap(), vec![expected]);
+    let images: Vec<_> = bag.read_images("/cam/image", None).unwrap().map(|m| m.unwrap()).collect();
+    assert_eq!(images.len(), 1);
+    assert_eq!(images[0].header().frame_id, "cam");
+    // A CameraInfo cut inside K names the ROS 1 field.
+    let cut = &s.0[..s.0.len() - 8 * 30];
+    let e = decode_ros1("sensor_msgs/CameraInfo", cut).unwrap_err();
+    assert_eq!(e.field, "K", "{e}");
 }
