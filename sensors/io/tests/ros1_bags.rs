@@ -659,3 +659,53 @@ fn every_supported_type_decodes_from_ros1() {
     let e = decode_ros1("sensor_msgs/CameraInfo", cut).unwrap_err();
     assert_eq!(e.field, "K", "{e}");
 }
+
+/// Reads touch only the chunks that hold the requested topic (and time): with every bz2 chunk
+/// of point clouds damaged (its bzip2 stream magic overwritten), the poses in their own
+/// uncompressed chunk still read whole, a log range before the clouds too, while reading the
+/// clouds reports the damage at the first cloud chunk.
+#[test]
+fn reads_decompress_only_the_chunks_they_need() {
+    let conns =
+        [Conn::new(0, "/pose", "geometry_msgs/PoseStamped"), Conn::new(1, "/points", "sensor_msgs/PointCloud2")];
+    let t0 = 1_700_000_000_000_000_000u64;
+    let poses: Vec<Msg> = (0..20u32)
+        .map(|k| {
+            let mut s = ros1_writer::Ser::default();
+            s.header(k, 1_700_000_000, k * 10_000_000, "odom").f64s(&[f64::from(k), 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+            Msg { conn: 0, time_ns: t0 + u64::from(k) * 10_000_000, data: s.0 }
+        })
+        .collect();
+    let mut chunks = vec![(Compression::None, poses)];
+    for c in 0..5u32 {
+        let clouds = (0..3u32)
+            .map(|k| {
+                let i = c * 3 + k;
+                let data = cloud_bytes(&cloud_points(i));
+                let (sec, nsec) = (1_700_000_001 + i / 10, (i % 10) * 100_000_000);
+                let msg = ros1_writer::point_cloud2(i, sec, nsec, "lidar", &fields(), 20, &data);
+                Msg { conn: 1, time_ns: u64::from(sec) * 1_000_000_000 + u64::from(nsec), data: msg }
+            })
+            .collect();
+        chunks.push((Compression::Bz2, clouds));
+    }
+    let mut bytes = ros1_writer::write_bag(&conns, &chunks, true);
+    let good = Bag::from_bytes(bytes.clone(), "good.bag").unwrap();
+    assert_eq!(good.read_point_clouds("/points", None).unwrap().count(), 15);
+    let mut damaged = 0;
+    let mut at = 0;
+    while let Some(k) = bytes[at..].windows(3).position(|w| w == b"BZh") {
+        bytes[at + k] = b'X';
+        at += k + 3;
+        damaged += 1;
+    }
+    assert_eq!(damaged, 5);
+    let bag = Bag::from_bytes(bytes, "damaged.bag").unwrap();
+    let traj = bag.read_trajectory("/pose", None).unwrap();
+    assert_eq!(traj.len(), 20);
+    assert_eq!(traj.poses[19].translation.x, 19.0);
+    let early = TimeRange::log(1_700_000_000.0, 1_700_000_000.5);
+    assert_eq!(bag.messages(&[], Some(early)).unwrap().map(|m| m.unwrap()).count(), 20);
+    let e = bag.read_point_clouds("/points", None).unwrap().next().unwrap().unwrap_err().to_string();
+    assert!(e.starts_with("damaged.bag: byte ") && e.contains("bz2 chunk") && e.contains("cannot decompress"), "{e}");
+}
