@@ -691,7 +691,8 @@ fn reads_decompress_only_the_chunks_they_need() {
     }
     let mut bytes = ros1_writer::write_bag(&conns, &chunks, true);
     let good = Bag::from_bytes(bytes.clone(), "good.bag").unwrap();
-    assert_eq!(good.read_point_clouds("/points", None).unwrap().count(), 15);
+    let clouds: Vec<_> = good.read_point_clouds("/points", None).unwrap().collect::<Result<_, _>>().unwrap();
+    assert_eq!(clouds.len(), 15);
     let mut damaged = 0;
     let mut at = 0;
     while let Some(k) = bytes[at..].windows(3).position(|w| w == b"BZh") {
@@ -705,7 +706,8 @@ fn reads_decompress_only_the_chunks_they_need() {
     assert_eq!(traj.len(), 20);
     assert_eq!(traj.poses[19].translation.x, 19.0);
     let early = TimeRange::log(1_700_000_000.0, 1_700_000_000.5);
-    assert_eq!(bag.messages(&[], Some(early)).unwrap().map(|m| m.unwrap()).count(), 20);
+    let early: Vec<_> = bag.messages(&[], Some(early)).unwrap().collect::<Result<_, _>>().unwrap();
+    assert_eq!(early.len(), 20);
     let e = bag.read_point_clouds("/points", None).unwrap().next().unwrap().unwrap_err().to_string();
     assert!(e.starts_with("damaged.bag: byte ") && e.contains("bz2 chunk") && e.contains("cannot decompress"), "{e}");
 }
