@@ -3,10 +3,12 @@
 //!
 //! For an MCAP file with a summary section everything comes from the summary (Statistics and
 //! ChunkIndex records): no chunk is decompressed, no message decoded. Without a summary the
-//! file is scanned once when it is opened. For sqlite3 bags the counts come from SQL
-//! aggregates. Times are log (receive) times; the rate of a topic is its message count over
+//! file is scanned once when it is opened. For ROS 1 bags they come from the index (connection
+//! and chunk info records), or a scan when the bag has none. For sqlite3 bags the counts come
+//! from SQL aggregates. Times are log (receive) times; the rate of a topic is its message count over
 //! the bag's duration.
 
+use super::point_formats::PointFormat;
 use super::{Bag, Storage, StorageKind};
 use crate::error::ReadError;
 use std::collections::BTreeMap;
@@ -26,6 +28,9 @@ pub struct TopicSummary {
     pub message_count: Option<u64>,
     /// Mean rate (count / bag duration) in Hz, when defined.
     pub rate_hz: Option<f64>,
+    /// The LiDAR driver's point format, for a point topic whose layout is recognised.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub point_format: Option<PointFormat>,
 }
 
 /// What `ros2 bag info` shows, and a little more.
@@ -33,7 +38,7 @@ pub struct TopicSummary {
 pub struct BagInfo {
     /// The storage file.
     pub path: String,
-    /// `mcap` or `sqlite3`.
+    /// `mcap`, `sqlite3` or `ros1`.
     pub storage: StorageKind,
     /// Size of the storage file in bytes.
     pub size_bytes: u64,
@@ -55,15 +60,16 @@ pub struct BagInfo {
     pub duration_s: f64,
     /// The topics.
     pub topics: Vec<TopicSummary>,
-    /// Number of MCAP chunks (`None` for sqlite3).
+    /// Number of MCAP or ROS 1 chunks (`None` for sqlite3).
     pub chunk_count: Option<u64>,
-    /// MCAP chunks per compression (`none` for uncompressed chunks).
+    /// Chunks per compression (`none` for uncompressed chunks).
     pub compression: BTreeMap<String, u64>,
     /// MCAP header profile (`ros2`).
     pub profile: Option<String>,
     /// MCAP header library (writer).
     pub library: Option<String>,
-    /// Whether the counts came from the MCAP summary without decoding messages.
+    /// Whether the counts came from the MCAP summary or the ROS 1 index without decoding
+    /// messages.
     pub from_summary: bool,
     /// Notes on how the bag was read.
     pub notes: Vec<String>,
@@ -109,8 +115,8 @@ fn human_size(b: u64) -> String {
 }
 
 impl Bag {
-    /// The summary of this bag (cheap: from the MCAP summary / SQL aggregates / the scan done
-    /// when opening).
+    /// The summary of this bag (cheap: from the MCAP summary / SQL aggregates / the ROS 1 index
+    /// / the scan done when opening, and the first message of each point topic).
     pub fn info(&self) -> BagInfo {
         let span = self.time_span_ns();
         let duration_s = span.map(|(a, b)| b.saturating_sub(a) as f64 * 1e-9).unwrap_or(0.0);
@@ -123,6 +129,8 @@ impl Bag {
                 serialization_format: t.serialization_format.clone(),
                 message_count: t.message_count,
                 rate_hz: t.message_count.filter(|_| duration_s > 0.0).map(|n| n as f64 / duration_s),
+                // A message that does not decode shows no format here; reading the topic reports it.
+                point_format: self.point_format(&t.name).ok().flatten(),
             })
             .collect();
         let (size_bytes, chunk_count, compression, profile, library, from_summary) = match &self.storage {
@@ -136,6 +144,9 @@ impl Bag {
                 (b.size(), Some(b.chunks.count), comp, b.profile.clone(), b.library.clone(), b.from_summary)
             }
             Storage::Sqlite(b) => (b.size, None, BTreeMap::new(), None, None, false),
+            Storage::Ros1(b) => {
+                (b.size(), Some(b.chunk_stats.count), b.chunk_stats.compression.clone(), None, None, b.from_index)
+            }
         };
         BagInfo {
             path: self.path().display().to_string(),
@@ -176,12 +187,11 @@ impl fmt::Display for BagInfo {
                 storage.push_str(&format!(" ({})", comp.join(", ")));
             }
         }
-        if self.storage == StorageKind::Mcap {
-            storage.push_str(if self.from_summary {
-                ", counts from the summary"
-            } else {
-                ", counts from a linear scan"
-            });
+        match (self.storage, self.from_summary) {
+            (StorageKind::Mcap, true) => storage.push_str(", counts from the summary"),
+            (StorageKind::Ros1, true) => storage.push_str(", counts from the index"),
+            (StorageKind::Mcap | StorageKind::Ros1, false) => storage.push_str(", counts from a linear scan"),
+            (StorageKind::Sqlite3, _) => {}
         }
         writeln!(f, "Storage id:        {storage}")?;
         writeln!(f, "Duration:          {:.9} s", self.duration_s)?;
@@ -200,9 +210,10 @@ impl fmt::Display for BagInfo {
             let head = if i == 0 { "Topic information: " } else { pad };
             let count = t.message_count.map(|n| n.to_string()).unwrap_or_else(|| "?".to_string());
             let rate = t.rate_hz.map(|r| format!("{r:.2} Hz")).unwrap_or_else(|| "-".to_string());
+            let points = t.point_format.as_ref().map(|p| format!(" | Points: {p}")).unwrap_or_default();
             writeln!(
                 f,
-                "{head}Topic: {} | Type: {} | Count: {count} | Serialization Format: {} | Rate: {rate}",
+                "{head}Topic: {} | Type: {} | Count: {count} | Serialization Format: {} | Rate: {rate}{points}",
                 t.name, t.type_name, t.serialization_format
             )?;
         }

@@ -23,7 +23,8 @@
 //! field's own units (a field with `count > 1` becomes channels `name_0`, `name_1`, …). Per-point
 //! time fields keep their driver's name and units, e.g. Livox `timestamp` (float64, ns) /
 //! `offset_time` (uint32, ns), Ouster `t` (uint32, ns since the scan stamp), Velodyne `time`
-//! (float32, s since the scan stamp); see [`crate::pointcloud::TIME_FIELD_NAMES`]. A PCL-style
+//! (float32, s since the scan stamp); see [`crate::pointcloud::TIME_FIELD_NAMES`], and
+//! [`super::point_formats`] for telling the driver and its time convention from the fields. A PCL-style
 //! packed colour (`rgb` / `rgba` stored as FLOAT32) is reinterpreted as its `uint32` bit
 //! pattern. NaN points are kept (organized clouds keep their `width × height` shape); the stamp
 //! and frame come from the header.
@@ -376,6 +377,8 @@ impl PointCloud2 {
 
 /// Smallest CDR size of a `PointField` (empty name, offset, datatype, count).
 const MIN_POINT_FIELD_BYTES: usize = 5 + 4 + 1 + 4;
+/// Smallest ROS 1 size of a `PointField` (its strings have no NUL).
+const MIN_POINT_FIELD_BYTES_ROS1: usize = 4 + 4 + 1 + 4;
 
 impl CdrMessage for PointCloud2 {
     const TYPE_NAME: &'static str = "sensor_msgs/msg/PointCloud2";
@@ -384,7 +387,8 @@ impl CdrMessage for PointCloud2 {
         let header = Header::read_field(r, "header")?;
         let height = r.u32("height")?;
         let width = r.u32("width")?;
-        let fields = nested_seq(r, "fields", MIN_POINT_FIELD_BYTES, |r| {
+        let min_field = if r.is_ros1() { MIN_POINT_FIELD_BYTES_ROS1 } else { MIN_POINT_FIELD_BYTES };
+        let fields = nested_seq(r, "fields", min_field, |r| {
             Ok(PointField {
                 name: r.string("name")?,
                 offset: r.u32("offset")?,

@@ -4,7 +4,8 @@
 //!
 //! Each read first checks that the topic exists (else the error lists the topics), that its type
 //! is one the read accepts (else the error names the type found and the types accepted) and that
-//! it is CDR-serialized. Per-message failures are errors at `topic message N`.
+//! it is CDR (ROS 2) or ROS 1 serialized ([`Serialization`]). Per-message failures are errors at
+//! `topic message N`.
 //!
 //! Frames and units: trajectories are `T_world_body` with `world = header.frame_id` and
 //! `body = child_frame_id` (Odometry) or the requested child (TF); stamps are header stamps in
@@ -13,10 +14,11 @@
 
 use super::camera_info::CameraInfo;
 use super::cdr::{same_type, CdrMessage, DecodeError};
-use super::decode::{decode, RosMessage};
+use super::decode::{decode_as, RosMessage, Serialization};
 use super::header::Header;
 use super::image::{CompressedImage, Image, ImageMessage};
 use super::imu::Imu;
+use super::livox::{is_livox_custom, LivoxCustomMsg, LIVOX_CUSTOM_TYPES};
 use super::point_cloud2::PointCloud2;
 use super::pose::{ros_pose_covariance_to_rigcal, Odometry, Pose, PoseStamped, PoseWithCovarianceStamped};
 use super::tf::TfMessage;
@@ -35,9 +37,11 @@ pub const TRAJECTORY_TYPES: [&str; 3] =
 /// Why one message could not be converted; its text is complete but for the location.
 #[derive(Debug, thiserror::Error)]
 enum MessageError {
-    /// The CDR payload does not decode as the topic's type.
-    #[error("CDR {type_name}: {source}")]
+    /// The payload does not decode as the topic's type.
+    #[error("{} {type_name}: {source}", serialization.label())]
     Cdr {
+        /// How the payload is serialized.
+        serialization: Serialization,
         /// The topic's message type.
         type_name: String,
         /// What the decoder found.
@@ -99,9 +103,20 @@ impl<T> Iterator for Decoded<'_, T> {
     }
 }
 
-/// Decodes `data` as `T`, the error prefixed with `CDR <type>:`.
+/// The serialization of `topic`'s messages (CDR unless the topic says `ros1`; the reads check
+/// the format first, in `checked_topic`).
+fn serialization(topic: &TopicInfo) -> Serialization {
+    Serialization::of_format(&topic.serialization_format).unwrap_or(Serialization::Cdr)
+}
+
+/// Decodes `data` as `T`, the error prefixed with `CDR <type>:` (or `ROS 1 <type>:`).
 fn cdr<T: CdrMessage>(topic: &TopicInfo, data: &[u8]) -> Result<T, MessageError> {
-    T::from_cdr(data).map_err(|source| MessageError::Cdr { type_name: topic.type_name.clone(), source })
+    let serialization = serialization(topic);
+    serialization.decode(data).map_err(|source| MessageError::Cdr {
+        serialization,
+        type_name: topic.type_name.clone(),
+        source,
+    })
 }
 
 /// A conversion error of a message of `topic`, prefixed with `<type>:`.
@@ -151,6 +166,10 @@ fn imu_sample(topic: &TopicInfo, data: &[u8]) -> Result<(i64, ImuSample), Messag
 }
 
 fn point_cloud(topic: &TopicInfo, data: &[u8]) -> Result<(i64, PointCloud), MessageError> {
+    if is_livox_custom(&topic.type_name) {
+        let m: LivoxCustomMsg = cdr(topic, data)?;
+        return Ok((m.header.stamp.nanos(), m.to_point_cloud().map_err(content(topic))?));
+    }
     let m: PointCloud2 = cdr(topic, data)?;
     Ok((m.header.stamp.nanos(), m.to_point_cloud().map_err(content(topic))?))
 }
@@ -183,17 +202,23 @@ fn stamp_of(m: &RosMessage) -> Option<i64> {
         RosMessage::CameraInfo(x) => x.header.stamp.nanos(),
         RosMessage::Image(x) => x.header.stamp.nanos(),
         RosMessage::CompressedImage(x) => x.header.stamp.nanos(),
+        RosMessage::LivoxCustomMsg(x) => x.header.stamp.nanos(),
     })
 }
 
 fn any_message(topic: &TopicInfo, data: &[u8]) -> Result<(i64, RosMessage), MessageError> {
-    let m = decode(&topic.type_name, data)
-        .map_err(|source| MessageError::Cdr { type_name: topic.type_name.clone(), source })?;
+    let serialization = serialization(topic);
+    let m = decode_as(serialization, &topic.type_name, data).map_err(|source| MessageError::Cdr {
+        serialization,
+        type_name: topic.type_name.clone(),
+        source,
+    })?;
     Ok((stamp_of(&m).unwrap_or(0), m))
 }
 
 impl Bag {
-    /// The topic `name`, checked to exist, to have one of the `accepted` types and to be CDR.
+    /// The topic `name`, checked to exist, to have one of the `accepted` types and to be CDR or
+    /// ROS 1 serialized.
     fn checked_topic(&self, name: &str, accepted: &[&str]) -> Result<&TopicInfo, ReadError> {
         let idx = self.topic_index(name)?;
         let t = self.topics().get(idx).ok_or_else(|| self.file_error(format!("no topic {name}")))?;
@@ -204,9 +229,9 @@ impl Bag {
                 accepted.join(", ")
             )));
         }
-        if !t.serialization_format.eq_ignore_ascii_case("cdr") {
+        if Serialization::of_format(&t.serialization_format).is_none() {
             return Err(self.file_error(format!(
-                "topic {name} has serialization format {:?}; expected cdr",
+                "topic {name} has serialization format {:?}; expected cdr or ros1",
                 t.serialization_format
             )));
         }
@@ -364,14 +389,16 @@ impl Bag {
         self.decoded(topic, &[Imu::TYPE_NAME], range, imu_sample)?.collect()
     }
 
-    /// The clouds of a `sensor_msgs/PointCloud2` topic, decoded one at a time as the iterator
-    /// is advanced (see [`super::point_cloud2`] for the field mapping).
+    /// The clouds of a `sensor_msgs/PointCloud2` or Livox `CustomMsg` topic, decoded one at a
+    /// time as the iterator is advanced (see [`super::point_cloud2`] and [`super::livox`] for the
+    /// field mapping).
     pub fn read_point_clouds(
         &self,
         topic: &str,
         range: Option<TimeRange>,
     ) -> Result<Decoded<'_, PointCloud>, ReadError> {
-        self.decoded(topic, &[PointCloud2::TYPE_NAME], range, point_cloud)
+        let [a, b] = LIVOX_CUSTOM_TYPES;
+        self.decoded(topic, &[PointCloud2::TYPE_NAME, a, b], range, point_cloud)
     }
 
     /// The messages of a `sensor_msgs/CameraInfo` topic.
