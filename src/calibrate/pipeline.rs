@@ -1,6 +1,9 @@
 //! The whole overlap-free LiDAR-camera calibration from two trajectories (Zhang et al.'s method,
 //! made robust): input checks → time offset → association → RANSAC closed form with scale →
-//! nonlinear hand-eye refinement (observability, weak directions held) → the chosen mode:
+//! nonlinear hand-eye refinement (observability, weak directions held) → the trajectories'
+//! noise estimated from its residuals ([`super::noise_estimation`]), the motion pairs chosen
+//! again by their χ² under that noise (in place of the closed form's fixed RANSAC thresholds)
+//! and the refinement solved again at it → the chosen mode:
 //!
 //! * **two-stage** (Zhang et al. 2023): the camera trajectory is optimized with the LiDAR trajectory as
 //!   prior ([`trajectory_fusion`] with `X` and `δ` held at the refinement's values; the scales
@@ -25,7 +28,7 @@ use super::input_checks::check_trajectory;
 use super::noise_estimation::{
     estimate_trajectory_noise, EstimatedNoise, NoiseEstimationInput, NoisePair, PAIR_INTERVALS_S,
 };
-use super::refine::{refine, PairStamps, RefineInput, RefineSettings, Refined, WeakDirection};
+use super::refine::{pair_chi2_at, refine, PairStamps, RefineInput, RefineSettings, Refined, WeakDirection};
 use super::sliding_window::{sliding_window_calibration, SlidingWindowOptions, WindowUpdate};
 use super::time_offset::{estimate_time_offset, TimeOffsetSearch};
 use super::time_offset_consistency::{check_time_offset_consistency, TimeOffsetConsistency};
@@ -410,6 +413,11 @@ fn check_overlap(lidar: &Trajectory, camera: &Trajectory, lo: f64, hi: f64, min_
     Ok(())
 }
 
+/// `χ²₆(0.999)`: with the noise estimated, a motion pair whose χ² at the first refinement's
+/// solution exceeds it is left out of the final refinement (in place of the closed form's
+/// RANSAC thresholds, which are fixed).
+const PAIR_SELECTION_CHI2: f64 = 22.458;
+
 /// At most this many motion pairs of each length go into the noise estimate: 500 pairs give
 /// 3000 residual rows, so each variance is known to a few per cent (`√(2 / 3000)` ≈ 2.6 % for
 /// one component), and the estimate's time grows with the pairs.
@@ -609,17 +617,17 @@ fn run_stages(
     for m in &cf.solution.undetermined_scales {
         warnings.push(format!("VO segment {m} has no translation: its scale is undetermined (held at 1)"));
     }
-    let stamps: Vec<PairStamps> = index
+    let all_stamps: Vec<PairStamps> = index
         .iter()
         .zip(&pairs)
-        .zip(&cf.inliers)
-        .filter(|(_, &inl)| inl)
-        .map(|(((i, j), p), _)| PairStamps {
+        .map(|((i, j), p)| PairStamps {
             tau_a: assoc.target_stamps[*i],
             tau_b: assoc.target_stamps[*j],
             segment: p.segment,
         })
         .collect();
+    let mut stamps: Vec<PairStamps> =
+        all_stamps.iter().zip(&cf.inliers).filter(|(_, &inl)| inl).map(|(p, _)| *p).collect();
 
     // Nonlinear hand-eye refinement.
     enter(Stage::Refinement)?;
@@ -677,6 +685,35 @@ fn run_stages(
                 rs.camera_scale_hint =
                     first.scales.first().copied().filter(|s| s.is_finite() && *s > 0.0).unwrap_or(1.0);
                 noise = Some(estimate);
+                // The pairs chosen again, by their χ² under the estimated noise at the first
+                // refinement's solution, instead of the closed form's fixed thresholds.
+                let all = RefineInput {
+                    lidar: &lidar_snippet,
+                    lidar_covariances: lidar_cov,
+                    camera: &camera_snippet,
+                    pairs: &all_stamps,
+                    extrinsic: first.extrinsic,
+                    scales: &first.scales,
+                    time_offset: first.time_offset,
+                    prior: settings.prior,
+                    inherited_holds: &[],
+                };
+                let chi2 = pair_chi2_at(&all, &rs, first.extrinsic, &first.scales, first.time_offset);
+                let chosen: Vec<PairStamps> = all_stamps
+                    .iter()
+                    .zip(&chi2)
+                    .filter(|(_, c)| c.is_some_and(|c| c < PAIR_SELECTION_CHI2))
+                    .map(|(p, _)| *p)
+                    .collect();
+                let segments_kept = |s: &[PairStamps]| {
+                    let mut seen: Vec<usize> = s.iter().map(|p| p.segment).collect();
+                    seen.sort_unstable();
+                    seen.dedup();
+                    seen.len()
+                };
+                if chosen.len() >= settings.min_pairs.max(3) && segments_kept(&chosen) == segments_kept(&stamps) {
+                    stamps = chosen;
+                }
                 refine(
                     &RefineInput {
                         lidar: &lidar_snippet,

@@ -604,6 +604,41 @@ fn solve_rounds(
     Ok((values, factors, cost, iterations))
 }
 
+/// The χ² (6 dof) of each motion pair of `input` under `settings`' noise at the calibration
+/// `(extrinsic, scales, time_offset)`, or `None` for a pair that cannot be evaluated there (its
+/// LiDAR time outside the trajectory). Used to choose the pairs by the estimated noise instead
+/// of the closed form's fixed RANSAC thresholds.
+pub fn pair_chi2_at(
+    input: &RefineInput,
+    settings: &RefineSettings,
+    extrinsic: SE3,
+    scales: &[f64],
+    time_offset: f64,
+) -> Vec<Option<f64>> {
+    let mut values = Values::new();
+    if values.insert(EXTRINSIC_KEY, extrinsic).is_err() {
+        return vec![None; input.pairs.len()];
+    }
+    if settings.estimate_scale {
+        for (k, s) in scales.iter().enumerate() {
+            let _ = values.insert(scale_key(k), VectorVariable::scalar(*s));
+        }
+    }
+    if settings.estimate_time_offset {
+        let _ = values.insert(TIME_OFFSET_KEY, VectorVariable::scalar(time_offset));
+    }
+    let plain = RefineSettings { robust: None, ..settings.clone() };
+    input
+        .pairs
+        .iter()
+        .map(|p| {
+            let one = RefineInput { pairs: std::slice::from_ref(p), extrinsic, time_offset, ..*input };
+            let f = build_factors(&one, &plain, &values).ok()?;
+            f.first().and_then(|f| pair_chi2(f, &values))
+        })
+        .collect()
+}
+
 /// Refines the extrinsic, scales and time offset; see the module documentation.
 pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined, RefineError> {
     if input.pairs.len() < 3 {
