@@ -1,7 +1,8 @@
 //! With the noise estimated from the data, the final refinement's motion pairs are chosen by
 //! their χ² under that noise instead of the closed form's fixed RANSAC thresholds (5 cm + 2 %).
-//! On a generator unlike the pipeline's own (the study's handheld walk with random-walk
-//! odometry on both sides, 0.2° and 10–20 mm per step plus 3 % of each step), RANSAC's fixed
+//! On a generator unlike the pipeline's own (the study's `handheld-high-noise` cell in
+//! configs/study.toml: random-walk odometry on both sides, 0.2° and 10–20 mm per step plus 3 %
+//! of each step), RANSAC's fixed
 //! thresholds throw away good pairs of the drifting trajectories; the selection keeps them and
 //! the estimate is more accurate than with the pairs RANSAC chose (the noise estimate off).
 
@@ -11,26 +12,10 @@ use rigcal::study::generator::generate;
 use rigcal::study::grid::Grid;
 use std::path::Path;
 
-const CELL: &str = r#"
-[[cell]]
-name = "handheld-high-noise"
-motion = "handheld"
-duration_s = 60.0
-seed = 4
-lidar_rate_hz = 10.0
-camera_rate_hz = 10.0
-camera_stamp_jitter_ms = 2.0
-scale = 1.0
-time_offset_s = 0.08
-extrinsic = { lever_arm_m = 0.3, rotation_deg = 45.0 }
-lidar_noise = { family = "random-walk", rotation_deg = 0.2, translation_mm = 20.0 }
-camera_noise = { family = "random-walk", rotation_deg = 0.2, translation_mm = 10.0, step_percent = 3.0 }
-"#;
-
 #[test]
 fn pairs_chosen_by_the_estimated_noise_keep_what_ransac_drops_and_do_better() {
-    let grid = Grid::parse(Path::new("inline.toml"), CELL).unwrap();
-    let cell = grid.cells(false)[0];
+    let grid = Grid::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/study.toml")).unwrap();
+    let cell = grid.cells(false).into_iter().find(|c| c.name == "handheld-high-noise").unwrap();
     let settings = PipelineSettings {
         mode: Mode::TwoStage,
         time_offset: TimeOffsetMode::Auto { center_s: 0.0, range_s: 0.2 },

@@ -20,7 +20,7 @@
 //! a composite-likelihood one: still consistent (each term's marginal is right), with standard
 //! errors that are too small by the overlap.
 //!
-//! # Estimator (REML score equations: scoring with a line search, or a multiplicative update)
+//! # Estimator (REML score equations: a multiplicative fixed point, accelerated)
 //!
 //! The restricted log-likelihood's score for `θ_k` vanishes when
 //!
@@ -32,22 +32,19 @@
 //!
 //! (Koch 1999, ch. 3.6; the second term of `den_k` is the share of component `k` the fitted
 //! parameters absorb; without Jacobians it is left out, which is the maximum-likelihood
-//! equation). Each update takes the better, by the (restricted) log-likelihood
-//! `−½ (Σ log det Σ_i + Σ r_iᵀ W_i r_i + log det H)`, of two candidates:
-//!
-//! * the multiplicative update `θ_k ← θ_k · num_k / den_k`, which keeps every `θ_k` positive,
-//!   has the score equations as its fixed point and, with one component, `F = 0` and `Q_i = I`,
-//!   gives in one step the classical a-posteriori variance factor `rᵀr / (m − u)`; alone it
-//!   converges slowly where components are nearly confounded (it creeps along the ridge);
-//! * a Fisher-scoring step in `φ = log θ` (`(I_φ + μ I) Δφ = s_φ`, `s_φ,k = ½ θ_k (num_k − den_k)`,
-//!   `I_φ,kl = θ_k θ_l I_kl`, `|Δφ_k| ≤ 2`), halved until it raises the likelihood.
+//! equation). The update `θ_k ← θ_k · num_k / den_k` keeps every `θ_k` positive, has the score
+//! equations as its fixed point and, with one component, `F = 0` and `Q_i = I`, gives in one
+//! step the classical a-posteriori variance factor `rᵀr / (m − u)`. Alone it converges slowly
+//! where components are nearly confounded or head for zero, so every two updates are
+//! extrapolated in `log θ` (SQUAREM, Varadhan & Roland 2008), and the extrapolation is kept
+//! where it raises the (restricted) log-likelihood `−½ (Σ log det Σ_i + Σ r_iᵀ W_i r_i + log det H)`.
 //!
 //! It stops when every relative change is below `tolerance`, or when an update changes the
-//! likelihood by less than `likelihood_tolerance` nats (far below what the data can tell: one
-//! standard error is ½ nat). Each `θ_k` is kept at or above `floors[k]` (a component that
-//! explains nothing would otherwise go to 0 only asymptotically, and an exact fit would make
-//! `Σ_i` singular). Six-row residuals are handled in fixed-size (stack) matrices.
-
+//! likelihood by less than `likelihood_tolerance` nats (one standard error of a component is
+//! ½ nat). Each `θ_k` is kept at or above `floors[k]` (a component that explains nothing would
+//! otherwise go to 0 only asymptotically, and an exact fit would make `Σ_i` singular).
+//! Six-row residuals are handled in fixed-size (stack) matrices.
+//!
 //! # What the data determine
 //!
 //! The (expected) Fisher information of `θ` is `I_kl = ½ Σ_i tr(W_i Q_ik W_i Q_il)`; its
@@ -208,6 +205,14 @@ where
     }
 }
 
+/// `log det A` from the Cholesky factor of `A`.
+fn log_determinant<R: Dim>(c: &nalgebra::Cholesky<f64, R>) -> f64
+where
+    DefaultAllocator: Allocator<R, R> + Allocator<R>,
+{
+    c.l_dirty().diagonal().iter().map(|l| 2.0 * l.ln()).sum()
+}
+
 /// The weights `W_i` of every observation and `Σ_i log det Σ_i(θ)`.
 type Weights<D> = (Vec<OMatrix<f64, D, D>>, f64);
 
@@ -227,7 +232,7 @@ where
             }
             let s = (&s + s.transpose()) * 0.5;
             let c = s.cholesky().ok_or(CovarianceComponentError::Singular(i))?;
-            log_det += c.l_dirty().diagonal().iter().map(|l| 2.0 * l.ln()).sum::<f64>();
+            log_det += log_determinant(&c);
             Ok(c.inverse())
         })
         .collect::<Result<Vec<_>, _>>()?;
@@ -280,8 +285,7 @@ pub fn estimate_covariance_components(
     }
 }
 
-/// The sums of one evaluation at `θ`: the score equations' two sides, the likelihood and the
-/// (maximum-likelihood) Fisher information.
+/// The sums of one evaluation at `θ`: the score equations' two sides and the likelihood.
 struct Evaluation {
     /// `num_k = Σ_i r_iᵀ W_i Q_ik W_i r_i`.
     num: Vec<f64>,
@@ -289,16 +293,9 @@ struct Evaluation {
     den: Vec<f64>,
     /// The (restricted) log-likelihood up to a constant.
     log_likelihood: f64,
-    /// `I_kl = ½ Σ_i tr(W_i Q_ik W_i Q_il)` (zero unless asked for).
-    fisher: DMatrix<f64>,
 }
 
-fn evaluate<D: Dim>(
-    observations: &[Sized<D>],
-    theta: &[f64],
-    u: usize,
-    with_fisher: bool,
-) -> Result<Evaluation, CovarianceComponentError>
+fn evaluate<D: Dim>(observations: &[Sized<D>], theta: &[f64], u: usize) -> Result<Evaluation, CovarianceComponentError>
 where
     DefaultAllocator: Allocator<D, D> + Allocator<D> + Allocator<D, Dyn> + Allocator<Dyn, D>,
 {
@@ -307,7 +304,6 @@ where
     let mut num = vec![0.0; n];
     let mut den = vec![0.0; n];
     let mut quadratic = 0.0;
-    let mut fisher = DMatrix::zeros(n, n);
     // Σ_i J_iᵀ W_i J_i and, per component, Σ_i J_iᵀ W_i Q_ik W_i J_i.
     let mut h = DMatrix::zeros(u, u);
     let mut g: Vec<DMatrix<f64>> = vec![DMatrix::zeros(u, u); if u > 0 { n } else { 0 }];
@@ -326,27 +322,41 @@ where
                 g[*k] += wj.transpose() * q * wj;
             }
         }
-        if with_fisher {
-            let wq: Vec<(usize, OMatrix<f64, D, D>)> = o.components.iter().map(|(k, q)| (*k, wi * q)).collect();
-            for (k, wqk) in &wq {
-                for (l, wql) in &wq {
-                    // tr(W Q_k W Q_l) = Σ (W Q_k) ∘ (W Q_l)ᵀ.
-                    fisher[(*k, *l)] += 0.5 * wqk.component_mul(&wql.transpose()).sum();
-                }
-            }
-        }
     }
     let mut restricted = 0.0;
     if u > 0 {
         if let Some(c) = h.cholesky() {
-            restricted = c.l_dirty().diagonal().iter().map(|l| 2.0 * l.ln()).sum::<f64>();
+            restricted = log_determinant::<Dyn>(&c);
             let hinv = c.inverse();
             for k in 0..n {
                 den[k] -= (&hinv * &g[k]).trace();
             }
         }
     }
-    Ok(Evaluation { num, den, log_likelihood: -0.5 * (log_det + quadratic + restricted), fisher })
+    Ok(Evaluation { num, den, log_likelihood: -0.5 * (log_det + quadratic + restricted) })
+}
+
+/// The (maximum-likelihood) Fisher information of `θ`, `I_kl = ½ Σ_i tr(W_i Q_ik W_i Q_il)`.
+fn fisher_information<D: Dim>(
+    observations: &[Sized<D>],
+    theta: &[f64],
+) -> Result<DMatrix<f64>, CovarianceComponentError>
+where
+    DefaultAllocator: Allocator<D, D> + Allocator<D> + Allocator<D, Dyn>,
+{
+    let n = theta.len();
+    let (w, _) = weights(observations, theta)?;
+    let mut fisher = DMatrix::zeros(n, n);
+    for (o, wi) in observations.iter().zip(&w) {
+        let wq: Vec<(usize, OMatrix<f64, D, D>)> = o.components.iter().map(|(k, q)| (*k, wi * q)).collect();
+        for (k, wqk) in &wq {
+            for (l, wql) in &wq {
+                // tr(W Q_k W Q_l) = Σ (W Q_k) ∘ (W Q_l)ᵀ.
+                fisher[(*k, *l)] += 0.5 * wqk.component_mul(&wql.transpose()).sum();
+            }
+        }
+    }
+    Ok(fisher)
 }
 
 /// One multiplicative update `θ_k ← θ_k num_k / den_k` (kept at the floors; a component without
@@ -403,7 +413,7 @@ where
     let mut theta: Vec<f64> = initial.iter().zip(floors).map(|(t, f)| t.max(*f)).collect();
     let mut iterations = 0;
     let mut converged = false;
-    let mut e = evaluate(observations, &theta, u, false)?;
+    let mut e = evaluate(observations, &theta, u)?;
     // Cycles of two multiplicative updates and their squared extrapolation, which is kept where
     // it gives the higher likelihood (SQUAREM); `iterations` counts the updates and
     // extrapolations evaluated.
@@ -415,7 +425,7 @@ where
         let mut path = vec![theta.clone()];
         for _ in 0..2 {
             let t = multiplicative_update(&e, &theta, floors);
-            let et = evaluate(observations, &t, u, false)?;
+            let et = evaluate(observations, &t, u)?;
             iterations += 1;
             let done = settled(&theta, &t, et.log_likelihood - e.log_likelihood);
             (theta, e) = (t, et);
@@ -427,19 +437,18 @@ where
         }
         if let Some(t3) = squared_extrapolation(&path[0], &path[1], &path[2], floors) {
             iterations += 1;
-            if let Ok(e3) = evaluate(observations, &t3, u, false) {
+            if let Ok(e3) = evaluate(observations, &t3, u) {
                 if e3.log_likelihood.is_finite() && e3.log_likelihood > e.log_likelihood {
                     (theta, e) = (t3, e3);
                 }
             }
         }
     }
-    let e = evaluate(observations, &theta, u, true)?;
     let log_likelihood = e.log_likelihood;
     // The redundancy of each component at the estimate (`den_k θ_k`: the expected χ² share, in
     // rows).
     let den: Vec<f64> = (0..n).map(|k| e.den[k] * theta[k]).collect();
-    let fisher = e.fisher;
+    let fisher = fisher_information(observations, &theta)?;
     let at_floor: Vec<bool> = (0..n).map(|k| theta[k] <= floors[k] * (1.0 + 1e-9)).collect();
     // The information of the components not at their floor, its pseudo-inverse and range.
     let free: Vec<usize> = (0..n).filter(|&k| !at_floor[k]).collect();

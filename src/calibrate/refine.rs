@@ -604,6 +604,33 @@ fn solve_rounds(
     Ok((values, factors, cost, iterations))
 }
 
+/// The calibration variables the settings estimate, at `extrinsic`, `scales` (one per segment
+/// of `segments`; a missing or unusable one starts at 1) and `time_offset`, with their keys in
+/// the order of the refinement's covariance.
+fn calibration_values(
+    settings: &RefineSettings,
+    extrinsic: SE3,
+    scales: &[f64],
+    segments: usize,
+    time_offset: f64,
+) -> Result<(Values, Vec<Key>), rigcal_engine::EngineError> {
+    let mut values = Values::new();
+    values.insert(EXTRINSIC_KEY, extrinsic)?;
+    let mut keys = vec![EXTRINSIC_KEY];
+    if settings.estimate_scale {
+        for k in 0..segments {
+            let s = scales.get(k).copied().filter(|s| s.is_finite() && *s > 0.0).unwrap_or(1.0);
+            values.insert(scale_key(k), VectorVariable::scalar(s))?;
+            keys.push(scale_key(k));
+        }
+    }
+    if settings.estimate_time_offset {
+        values.insert(TIME_OFFSET_KEY, VectorVariable::scalar(time_offset))?;
+        keys.push(TIME_OFFSET_KEY);
+    }
+    Ok((values, keys))
+}
+
 /// The χ² (6 dof) of each motion pair of `input` under `settings`' noise at the calibration
 /// `(extrinsic, scales, time_offset)`, or `None` for a pair that cannot be evaluated there (its
 /// LiDAR time outside the trajectory). Used to choose the pairs by the estimated noise instead
@@ -615,18 +642,9 @@ pub fn pair_chi2_at(
     scales: &[f64],
     time_offset: f64,
 ) -> Vec<Option<f64>> {
-    let mut values = Values::new();
-    if values.insert(EXTRINSIC_KEY, extrinsic).is_err() {
+    let Ok((values, _)) = calibration_values(settings, extrinsic, scales, scales.len(), time_offset) else {
         return vec![None; input.pairs.len()];
-    }
-    if settings.estimate_scale {
-        for (k, s) in scales.iter().enumerate() {
-            let _ = values.insert(scale_key(k), VectorVariable::scalar(*s));
-        }
-    }
-    if settings.estimate_time_offset {
-        let _ = values.insert(TIME_OFFSET_KEY, VectorVariable::scalar(time_offset));
-    }
+    };
     let plain = RefineSettings { robust: None, ..settings.clone() };
     input
         .pairs
@@ -645,20 +663,7 @@ pub fn refine(input: &RefineInput, settings: &RefineSettings) -> Result<Refined,
         return Err(RefineError::TooFewPairs(input.pairs.len()));
     }
     let segments = input.pairs.iter().map(|p| p.segment + 1).max().unwrap_or(1);
-    let mut values = Values::new();
-    values.insert(EXTRINSIC_KEY, input.extrinsic)?;
-    let mut keys = vec![EXTRINSIC_KEY];
-    if settings.estimate_scale {
-        for k in 0..segments {
-            let s = input.scales.get(k).copied().filter(|s| s.is_finite() && *s > 0.0).unwrap_or(1.0);
-            values.insert(scale_key(k), VectorVariable::scalar(s))?;
-            keys.push(scale_key(k));
-        }
-    }
-    if settings.estimate_time_offset {
-        values.insert(TIME_OFFSET_KEY, VectorVariable::scalar(input.time_offset))?;
-        keys.push(TIME_OFFSET_KEY);
-    }
+    let (values, keys) = calibration_values(settings, input.extrinsic, input.scales, segments, input.time_offset)?;
     let (values, factors, cost0, iterations0) = solve_rounds(input, settings, values, input.inherited_holds)?;
 
     // Observability at the solution, before any hold (the prior, if any, counts as data); the
