@@ -471,13 +471,9 @@ impl Iterator for ChunkBatches<'_> {
     type Item = Result<Vec<RawMessage>, ReadError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        let first = self.chunks.next()?;
-        let mut group = vec![first];
-        let mut group_end = first.message_end_time;
-        while let Some(next) = self.chunks.next_if(|c| c.message_start_time < group_end) {
-            group_end = group_end.max(next.message_end_time);
-            group.push(next);
-        }
+        let group = super::chunk_groups::next_overlapping_group(&mut self.chunks, |c| {
+            (c.message_start_time, c.message_end_time)
+        })?;
         let mut out = Vec::new();
         for ci in group.iter() {
             let read = self.bag.read_chunk(ci, &self.wanted, self.start, self.end);

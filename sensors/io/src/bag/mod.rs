@@ -45,6 +45,7 @@
 pub mod camera_info;
 pub mod cdr;
 pub mod cdr_write;
+mod chunk_groups;
 pub mod decode;
 pub mod header;
 pub mod image;

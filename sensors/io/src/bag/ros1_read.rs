@@ -516,13 +516,7 @@ impl Iterator for ChunkBatches<'_> {
     type Item = Result<Vec<RawMessage>, ReadError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        let first = self.chunks.next()?;
-        let mut group = vec![first];
-        let mut group_end = first.end;
-        while let Some(next) = self.chunks.next_if(|c| c.start < group_end) {
-            group_end = group_end.max(next.end);
-            group.push(next);
-        }
+        let group = super::chunk_groups::next_overlapping_group(&mut self.chunks, |c| (c.start, c.end))?;
         let reader = match &mut self.reader {
             Some(r) => r,
             None => match self.bag.reader() {
